@@ -1,0 +1,29 @@
+# Quick start: `make run` (set up, run the main job) and `make test` (set up, run the tests).
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+
+.PHONY: run test bench lint clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+run: $(STAMP)  ## the main job: hover preset, time series to out/hover.csv
+	mkdir -p out
+	$(VENV)/bin/flycore run hover --out out/hover.csv
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+bench: $(STAMP)
+	$(VENV)/bin/flycore bench --convergence
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check flycore tests benchmarks
+
+clean:
+	rm -rf $(VENV) out .pytest_cache

@@ -1,0 +1,1 @@
+"""flycore: an integrative model of insect flight control."""

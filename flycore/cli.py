@@ -1,0 +1,168 @@
+"""The `flycore` command: run a scenario, inspect it, list presets, benchmark."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import yaml
+
+from flycore import scenario as scn
+
+
+def _load(args) -> scn.Scenario:
+    fields = {}
+    if getattr(args, "tethered", False):
+        fields["tethered"] = True
+    if getattr(args, "duration", None) is not None:
+        fields["duration"] = args.duration
+    if getattr(args, "interval", None) is not None:
+        fields["record.interval"] = args.interval
+    if getattr(args, "seed", None) is not None:
+        fields["seed"] = args.seed
+    return scn.load(args.scenario, args.set or [], **fields)
+
+
+def cmd_run(args) -> int:
+    from flycore.plant import Divergence
+    from flycore.simulation import Simulation
+
+    scenario = _load(args)
+    sim = Simulation(scenario)
+    bar = None
+    if args.progress or (args.progress is None and sys.stderr.isatty()):
+        from tqdm import tqdm
+
+        bar = tqdm(total=scenario.duration, unit="s",
+                   bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} sim s [{elapsed}<{remaining}]")
+
+    def progress(t: float) -> None:
+        bar.update(t - bar.n)
+
+    status = 0
+    try:
+        sim.run(progress if bar else None)
+    except Divergence as err:
+        print(f"error: {err}", file=sys.stderr)
+        status = 3
+    finally:
+        if bar:
+            bar.close()
+    if args.out:
+        path = sim.recorder.save(args.out)
+        print(f"wrote {len(sim.recorder)} rows × {len(sim.columns)} columns to {path}",
+              file=sys.stderr)
+    return status
+
+
+def cmd_info(args) -> int:
+    from flycore.plant import FlyModel
+
+    scenario = _load(args)
+    model = FlyModel.build(scenario)
+    info = {
+        "scenario": scenario.name,
+        "body_mass": model.body.mass,
+        "wing_masses": [w.mass.mass for w in model.wings],
+        "total_mass": model.total_mass,
+        "weight": model.total_mass * scenario.gravity,
+        "wing_length": model.planform.length,
+        "mean_chord": model.planform.mean_chord,
+        "wing_area": model.planform.area,
+        "wingbeat_frequency": scenario.kinematics.frequency,
+        "time_step": scenario.dt,
+        "steps_per_wingbeat": 1.0 / (scenario.kinematics.frequency * scenario.dt),
+        "body_inertia_diagonal": [float(x) for x in model.body.inertia.diagonal()],
+        "body_motion": scenario.body_motion.kind,
+    }
+    if args.json:
+        print(json.dumps(info, indent=2))
+    else:
+        units = {"mass": "kg", "weight": "N", "length": "m", "chord": "m", "area": "m²",
+                 "frequency": "Hz", "step": "s", "inertia": "kg·m²"}
+        for k, v in info.items():
+            unit = next((u for key, u in units.items() if key in k), "")
+            print(f"{k:24s} {v} {unit}")
+    return 0
+
+
+def cmd_presets(args) -> int:
+    for path in sorted(scn.PRESET_DIR.glob("*.yaml")):
+        data = yaml.safe_load(path.read_text()) or {}
+        lines = str(data.get("description", "")).strip().splitlines()
+        print(f"{path.stem:24s} {lines[0] if lines else ''}")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from benchmarks.plant import bench_plant, convergence
+
+    results = {"plant": bench_plant()}
+    if args.convergence:
+        results["convergence"] = convergence()
+    for name, module, fn in (("halteres", "benchmarks.halteres", "bench_halteres"),
+                             ("vision", "benchmarks.vision", "bench_vision")):
+        try:
+            mod = __import__(module, fromlist=[fn])
+        except ImportError:
+            continue
+        results[name] = getattr(mod, fn)()
+    if args.json:
+        print(json.dumps(results, indent=2, default=float))
+    else:
+        for group, figures in results.items():
+            print(group)
+            for k, v in figures.items():
+                if isinstance(v, float):
+                    v = f"{v:.4g}" if math.isfinite(v) else str(v)
+                print(f"  {k:32s} {v}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="flycore", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def scenario_args(p, positional_default="hover"):
+        p.add_argument("scenario", nargs="?", default=positional_default,
+                       help="preset name (see `flycore presets`) or YAML file")
+        p.add_argument("--set", action="append", metavar="PATH=VALUE",
+                       help="override a scenario field, value parsed as YAML (repeatable)")
+        p.add_argument("--tethered", action="store_true", help="hold the body fixed")
+
+    p = sub.add_parser("run", help="run a scenario and record its time series")
+    scenario_args(p)
+    p.add_argument("--duration", type=float, help="simulated seconds")
+    p.add_argument("--out", type=Path, help="output file (.csv or .parquet)")
+    p.add_argument("--interval", type=float, help="sampling interval (s), default 0.5 ms")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar (default: when stderr is a terminal)")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("info", help="derived quantities of a scenario (masses, sizes, rates)")
+    scenario_args(p)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("presets", help="list the preset scenarios")
+    p.set_defaults(func=cmd_presets)
+
+    p = sub.add_parser("bench", help="benchmark figures (docs/benchmarks.md)")
+    p.add_argument("--json", action="store_true", help="one JSON object")
+    p.add_argument("--convergence", action="store_true", help="also the dt/element study")
+    p.set_defaults(func=cmd_bench)
+
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except scn.ScenarioError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,420 @@
+"""The flight plant: an articulated fly on DART, driven by wing kinematics and moved by
+quasi-steady aerodynamics (paper §II.A, §II.B, §II.E.1).
+
+The body is on a free joint, each wing on a ball joint at its hinge driven by a
+velocity actuator: every step commands ``log(R_current⁻¹ R_desired(t + dt)) / dt``, so
+the wings track the kinematics exactly and their inertial reaction acts on the body.
+Aerodynamic wrenches enter as generalised forces of the free joint (Jᵀ W of each
+resultant wrench, [moment about the COM, force], world frame): the free joint is
+FORCE-actuated, so one ``setCommands`` call carries both these forces and the wings'
+velocity commands — the same dynamics as two ``addExt*`` calls per body, at a
+fraction of the cost.
+
+All per-step arithmetic is one numba kernel (`plant_kernel`); the Python loop only
+moves arrays in and out of DART.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import dartpy as dart
+import numpy as np
+from numba import njit
+
+from flycore import morphology as morph
+from flycore.aero import BladeElements, body_wrench, wing_element_forces
+from flycore.kinematics import Baseline, ModeCommands, deformed_angles, wing_rotation
+from flycore.rotations import (
+    cross3,
+    euler_zyx,
+    exp_so3,
+    log_so3,
+    matmul3,
+    matvec3,
+    named_rates,
+    rotation_from_euler,
+)
+from flycore.scenario import Scenario
+from flycore.wind import wind_velocity
+
+
+class Divergence(RuntimeError):
+    """The simulation state became non-finite; the message says when and what."""
+
+
+@dataclass(frozen=True)
+class WingModel:
+    name: str
+    side: int
+    hinge: np.ndarray  # m, body frame (origin at the body COM)
+    mesh: object  # trimesh.Trimesh in the wing frame
+    mass: morph.MassProperties
+    elements: BladeElements
+
+
+@dataclass(frozen=True)
+class FlyModel:
+    """Meshes, mass properties and blade elements of one fly (frames: docs/conventions.md)."""
+
+    body_mesh: object  # trimesh.Trimesh, body frame (origin at the COM)
+    body: morph.MassProperties
+    wings: tuple[WingModel, ...]
+    planform: morph.Planform
+
+    @classmethod
+    def build(cls, scenario: Scenario) -> FlyModel:
+        m = scenario.morphology
+        if m.body_mesh:
+            body_mesh = morph.load_mesh(m.body_mesh, m.mesh_scale)
+        else:
+            body_mesh = morph.body_mesh()
+        body = morph.mass_properties(body_mesh, m.density)
+        body_mesh = body_mesh.copy()
+        body_mesh.apply_translation(-body.com)  # body frame origin = COM
+        planform = morph.Planform(**m.planform.model_dump())
+        wings = []
+        for w in m.wings:
+            mesh = morph.load_mesh(w.mesh, m.mesh_scale) if w.mesh else morph.wing_mesh(planform)
+            if w.side < 0:
+                mesh = morph.mirror_mesh(mesh)
+            hinge = np.array(w.hinge, dtype=float) * np.array([1.0, w.side, 1.0]) - body.com
+            wings.append(
+                WingModel(
+                    w.name, w.side, hinge, mesh, morph.mass_properties(mesh, m.density),
+                    BladeElements(planform, scenario.aero.wing.elements),
+                )
+            )
+        return cls(body_mesh, body.__class__(body.mass, np.zeros(3), body.inertia),
+                   tuple(wings), planform)
+
+    @property
+    def total_mass(self) -> float:
+        return self.body.mass + sum(w.mass.mass for w in self.wings)
+
+
+def _set_inertia(node, mp: morph.MassProperties) -> None:
+    i = mp.inertia
+    node.setMass(mp.mass)
+    node.setLocalCOM(mp.com)
+    node.setMomentOfInertia(i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2])
+
+
+# Indices into the per-step output vector `Plant.out`.
+OUT_FORCE = slice(0, 3)      # total aerodynamic force (N, world)
+OUT_MOMENT = slice(3, 6)     # total aerodynamic moment about the body COM (N·m, world)
+OUT_WING_FORCE = slice(6, 9)  # wings only (N, world)
+OUT_SIZE = 9
+
+
+# Layout of the packed scalar parameters `scal` and coefficient rows `coef` of
+# `plant_kernel` (packed so the kernel's call costs few argument conversions).
+S_F0, S_STROKE_MEAN, S_AMPLITUDE, S_STROKE_PLANE, S_RHO, S_CR = 0, 1, 2, 3, 4, 5
+S_USE_ROT, S_USE_ADDED, S_BODY_ON, S_KP, S_KN, S_AREA, S_LENGTH = 6, 7, 8, 9, 10, 11, 12
+C_LIFT, C_DRAG, C_CP, C_MOMENT_SIN, C_MOMENT_COS = 0, 1, 2, 3, 4
+
+
+@njit(cache=True)
+def plant_kernel(
+    q, dq, t, dt, clock, modes, coeffs, scal, coef, geom, hinges, prev_speed, wind_table,
+    cmd, out, forces, points,
+):
+    """One plant step's arithmetic. Returns 0, or 1 if the state is non-finite.
+
+    q, dq : DART positions and velocities ([log R_body, p_body, wings' log R_rel] and
+        [ω_body world, v_body world, wings' ω_rel in the wing frame])
+    clock : [wingbeat phase (cycles), dt of the previous aero evaluation]; updated
+    modes : (5,) deformation-mode commands (ModeCommands order)
+    coeffs : baseline spline coefficients; scal, coef : packed parameters (S_*, C_*)
+    geom : (wings, 4, elements) [r, Δr, c, x_le]; hinges : (wings, 4) [hinge (m), side]
+    Writes the DART commands `cmd` (free joint: generalised aerodynamic force
+    [moment about the COM, force], world; wings: joint velocity), `out` (OUT_*),
+    and each wing's element forces and points (`forces`, `points`: (wings, elements, 3)).
+    """
+    for i in range(q.shape[0]):
+        if not (math.isfinite(q[i]) and math.isfinite(dq[i])):
+            return 1
+    r_body = exp_so3(q[0:3])
+    p_body = q[3:6]
+    w_body = dq[0:3]
+    v_body = dq[3:6]
+    wind = wind_velocity(wind_table, t, p_body)
+    rho = scal[S_RHO]
+    f_tot = np.zeros(3)
+    m_tot = np.zeros(3)
+    if scal[S_BODY_ON]:
+        f_tot, m_tot = body_wrench(
+            r_body, v_body, wind, rho, scal[S_KP], scal[S_KN], scal[S_AREA], scal[S_LENGTH],
+            coef[C_MOMENT_SIN], coef[C_MOMENT_COS],
+        )
+    phase_next = clock[0] + (scal[S_F0] + modes[3]) * dt
+    f_wings = np.zeros(3)
+    for k in range(hinges.shape[0]):
+        j = 6 + 3 * k
+        side = hinges[k, 3]
+        r_rel = exp_so3(q[j:j + 3])
+        r_wing = matmul3(r_body, r_rel)
+        w_wing = w_body + matvec3(r_wing, dq[j:j + 3])
+        arm = matvec3(r_body, hinges[k, 0:3])
+        origin = p_body + arm
+        v_origin = v_body + cross3(w_body, arm)
+        f, m = wing_element_forces(
+            r_wing, origin, v_origin, w_wing, wind, side,
+            geom[k, 0], geom[k, 1], geom[k, 2], geom[k, 3],
+            rho, coef[C_LIFT], coef[C_DRAG], scal[S_CR], coef[C_CP],
+            scal[S_USE_ROT] != 0, scal[S_USE_ADDED] != 0, prev_speed[k], clock[1],
+            forces[k], points[k],
+        )
+        f_wings += f
+        f_tot += f
+        m_tot += m + cross3(arm, f)
+        angles, _, tilt = deformed_angles(
+            coeffs, scal[S_STROKE_MEAN], scal[S_AMPLITUDE], phase_next, modes, side
+        )
+        r_des = wing_rotation(
+            angles[0], angles[1], angles[2], scal[S_STROKE_PLANE] + tilt, side
+        )
+        cmd[j:j + 3] = log_so3(matmul3(r_rel.T, r_des)) / dt
+    cmd[0:3] = m_tot
+    cmd[3:6] = f_tot
+    out[0:3] = f_tot
+    out[3:6] = m_tot
+    out[6:9] = f_wings
+    clock[0] = phase_next
+    clock[1] = dt
+    return 0
+
+
+class Plant:
+    """DART world + kinematics + aerodynamics of one fly.
+
+    Parameters
+    ----------
+    scenario : the validated scenario (only its plant fields are read)
+    model : a prebuilt FlyModel (built from the scenario when omitted)
+    """
+
+    def __init__(self, scenario: Scenario, model: FlyModel | None = None):
+        self.scenario = scenario
+        self.model = model or FlyModel.build(scenario)
+        self.dt = scenario.dt
+        kin = scenario.kinematics
+        if kin.table:
+            self.baseline = Baseline.from_table(kin.table, kin.columns)
+        elif kin.fourier:
+            self.baseline = Baseline.from_fourier(kin.fourier)
+        else:
+            self.baseline = Baseline.from_fourier()
+        self.limits = kin.limits.radians()
+        self.f0 = kin.frequency
+        self.stroke_plane_angle = math.radians(scenario.morphology.stroke_plane_angle_deg)
+        self._build_world()
+        self._pack_parameters()
+        self.reset()
+
+    # --- construction ----------------------------------------------------------
+    def _build_world(self) -> None:
+        s = self.scenario
+        world = dart.simulation.World()
+        world.setGravity([0.0, 0.0, -s.gravity])
+        world.setTimeStep(self.dt)
+        skel = dart.dynamics.Skeleton("fly")
+        props = dart.dynamics.FreeJointProperties()
+        props.mName = "body_joint"
+        root, body = skel.createFreeJointAndBodyNodePair(
+            None, props,
+            dart.dynamics.BodyNodeProperties(dart.dynamics.BodyNodeAspectProperties("body")),
+        )
+        root.setActuatorType(dart.dynamics.ActuatorType.FORCE)  # carries the aero wrench
+        _set_inertia(body, self.model.body)
+        self.wing_nodes = []
+        for w in self.model.wings:
+            jp = dart.dynamics.BallJointProperties()
+            jp.mName = f"{w.name}_hinge"
+            tf = dart.math.Isometry3()
+            tf.set_translation(w.hinge)
+            jp.mT_ParentBodyToJoint = tf
+            joint, node = skel.createBallJointAndBodyNodePair(
+                body, jp,
+                dart.dynamics.BodyNodeProperties(dart.dynamics.BodyNodeAspectProperties(w.name)),
+            )
+            joint.setActuatorType(dart.dynamics.ActuatorType.VELOCITY)
+            _set_inertia(node, w.mass)
+            self.wing_nodes.append(node)
+        world.addSkeleton(skel)
+        self.world, self.skel, self.body_node = world, skel, body
+        self.ndof = skel.getNumDofs()
+
+    def _pack_parameters(self) -> None:
+        a = self.scenario.aero
+        wings = self.model.wings
+        self.hinges = np.array([[*w.hinge, w.side] for w in wings], dtype=float)
+        self.sides = np.array([w.side for w in wings], dtype=np.int64)
+        self.geom = np.array(
+            [[w.elements.r, w.elements.width, w.elements.chord, w.elements.x_le] for w in wings]
+        )
+        wp, bp = a.wing, a.body
+        b = self.baseline
+        scal = np.zeros(13)
+        scal[[S_F0, S_STROKE_MEAN, S_AMPLITUDE, S_STROKE_PLANE]] = (
+            self.f0, b.stroke_mean, b.stroke_amplitude, self.stroke_plane_angle)
+        scal[[S_RHO, S_CR, S_USE_ROT, S_USE_ADDED]] = (
+            a.air_density, wp.rotational_coefficient, wp.rotational, wp.added_mass)
+        scal[[S_BODY_ON, S_KP, S_KN, S_AREA, S_LENGTH]] = (
+            a.body_forces, bp.k_parallel, bp.k_normal, bp.reference_area, bp.reference_length)
+        coef = np.zeros((5, 4))
+        coef[C_LIFT], coef[C_DRAG] = wp.lift, wp.drag
+        coef[C_CP, :2] = wp.center_of_pressure
+        coef[C_MOMENT_SIN], coef[C_MOMENT_COS] = bp.moment_sin, bp.moment_cos
+        self.scal, self.coef = scal, coef
+        self.wind_table = self.scenario.wind.compile()
+
+    # --- state -----------------------------------------------------------------
+    def reset(self) -> None:
+        """Put the fly at the scenario's initial state, wings on their kinematics."""
+        ini = self.scenario.initial
+        self.t = 0.0
+        self.steps = 0
+        self.modes = np.zeros(5)
+        self.clock = np.array([ini.wing_phase, 0.0])
+        self.prev_speed = np.zeros(self.geom.shape[::2])
+        self.cmd = np.zeros(self.ndof)
+        self.out = np.zeros(OUT_SIZE)
+        self.element_forces = np.zeros(self.prev_speed.shape + (3,))
+        self.element_points = np.zeros(self.prev_speed.shape + (3,))
+        self.r0 = rotation_from_euler(
+            math.radians(ini.roll_deg), math.radians(ini.body_angle_deg),
+            math.radians(ini.heading_deg),
+        )
+        self.p0 = np.array(ini.position, dtype=float)
+        q = np.zeros(self.ndof)
+        dq = np.zeros(self.ndof)
+        q[0:3] = log_so3(self.r0)
+        q[3:6] = self.p0
+        dq[3:6] = ini.velocity
+        motion = self.scenario.body_motion
+        if motion.kind == "prescribed":
+            dq[0:6] = self._prescribed(0.0)[1]
+        elif motion.kind == "fixed":
+            dq[0:6] = 0.0
+        # Wings on their kinematics, with the matching relative angular velocity.
+        eps = 1e-7
+        for k in range(len(self.model.wings)):
+            r_now = self._desired_rotation(ini.wing_phase, k)
+            r_next = self._desired_rotation(ini.wing_phase + self.f0 * eps, k)
+            q[6 + 3 * k: 9 + 3 * k] = log_so3(r_now)
+            dq[6 + 3 * k: 9 + 3 * k] = log_so3(r_now.T @ r_next) / eps
+        self.skel.setPositions(q)
+        self.skel.setVelocities(dq)
+
+    def _desired_rotation(self, phase: float, k: int) -> np.ndarray:
+        b = self.baseline
+        angles, _, tilt = deformed_angles(
+            b.coeffs, b.stroke_mean, b.stroke_amplitude, phase, self.modes, self.sides[k]
+        )
+        return wing_rotation(
+            angles[0], angles[1], angles[2], self.stroke_plane_angle + tilt, self.sides[k]
+        )
+
+    def _prescribed(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Body free-joint (positions, velocities) of the prescribed motion at time t."""
+        m = self.scenario.body_motion
+        w_b = np.array([m.roll_rate, -m.pitch_rate, m.yaw_rate])
+        r = self.r0 @ exp_so3(w_b * t)
+        v = np.array(m.velocity, dtype=float)
+        return np.r_[log_so3(r), self.p0 + v * t], np.r_[r @ w_b, v]
+
+    def set_modes(self, commands: ModeCommands) -> ModeCommands:
+        """Apply deformation-mode commands, clamped to the limits; returns what was applied."""
+        applied = commands.clamped(self.limits)
+        self.modes = applied.as_array()
+        return applied
+
+    # --- stepping ----------------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        """Advance n physics steps with the current mode commands."""
+        skel, world = self.skel, self.world
+        fixed = (self.baseline.coeffs, self.scal, self.coef, self.geom, self.hinges,
+                 self.prev_speed, self.wind_table, self.cmd, self.out,
+                 self.element_forces, self.element_points)
+        cmd, clock, modes, dt = self.cmd, self.clock, self.modes, self.dt
+        constrained = self.scenario.body_motion.kind != "free"
+        kernel, get_q, get_dq = plant_kernel, skel.getPositions, skel.getVelocities
+        set_cmd, world_step = skel.setCommands, world.step
+        steps = self.steps
+        for _ in range(n):
+            q = get_q()
+            dq = get_dq()
+            if kernel(q, dq, steps * dt, dt, clock, modes, *fixed):
+                self.steps, self.t = steps, steps * dt
+                raise Divergence(self._divergence_message(q, dq))
+            set_cmd(cmd)
+            world_step()
+            steps += 1
+            if constrained:
+                self.t = steps * dt
+                self._hold_body()
+        self.steps, self.t = steps, steps * dt
+
+    def _hold_body(self) -> None:
+        q = self.skel.getPositions()
+        dq = self.skel.getVelocities()
+        if self.scenario.body_motion.kind == "fixed":
+            q[0:3] = log_so3(self.r0)
+            q[3:6] = self.p0
+            dq[0:6] = 0.0
+        else:
+            q[0:6], dq[0:6] = self._prescribed(self.t)
+        self.skel.setPositions(q)
+        self.skel.setVelocities(dq)
+
+    def _divergence_message(self, q: np.ndarray, dq: np.ndarray) -> str:
+        bad = [i for i in range(len(q)) if not (np.isfinite(q[i]) and np.isfinite(dq[i]))]
+        names = [self.skel.getDof(i).getName() for i in bad]
+        return (f"simulation diverged at t = {self.t:.6f} s (step {self.steps}): non-finite "
+                f"state in {names}; last aerodynamic force {self.out[OUT_FORCE]} N")
+
+    # --- observation -----------------------------------------------------------------
+    @property
+    def phase(self) -> float:
+        """Wingbeat phase (cycles, continuous)."""
+        return float(self.clock[0])
+
+    @property
+    def frequency(self) -> float:
+        """Current wingbeat frequency (Hz)."""
+        return self.f0 + float(self.modes[3])
+
+    def body_rotation(self) -> np.ndarray:
+        return exp_so3(self.skel.getPositions()[0:3])
+
+    def state(self) -> dict[str, float]:
+        """Named state of the body (docs/conventions.md) and the last aerodynamic wrench."""
+        q = self.skel.getPositions()
+        dq = self.skel.getVelocities()
+        r = exp_so3(q[0:3])
+        roll, pitch, yaw = euler_zyx(r)
+        rates = named_rates(r.T @ dq[0:3])
+        torque_body = r.T @ self.out[OUT_MOMENT]
+        return {
+            "t": self.t,
+            "x": q[3], "y": q[4], "z": q[5],
+            "vx": dq[3], "vy": dq[4], "vz": dq[5],
+            "roll": roll, "pitch": pitch, "yaw": yaw,
+            "roll_rate": rates[0], "pitch_rate": rates[1], "yaw_rate": rates[2],
+            "force_x": self.out[0], "force_y": self.out[1], "force_z": self.out[2],
+            "roll_torque": torque_body[0], "pitch_torque": -torque_body[1],
+            "yaw_torque": torque_body[2],
+            "wing_phase": self.phase,
+            "frequency": self.frequency,
+        }
+
+    def wing_rotations(self) -> list[np.ndarray]:
+        """Current wing → body rotations (from DART's joint positions)."""
+        q = self.skel.getPositions()
+        return [exp_so3(q[6 + 3 * k: 9 + 3 * k]) for k in range(len(self.model.wings))]
+
+    def desired_wing_rotations(self) -> list[np.ndarray]:
+        """Wing → body rotations that the kinematics prescribe now."""
+        return [self._desired_rotation(self.phase, k) for k in range(len(self.model.wings))]

@@ -1,0 +1,72 @@
+"""Time-series recorder: named float columns, unbounded (headless) or a bounded window
+(interactive), exported to CSV or Parquet by file extension."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+class Recorder:
+    """Rows of named float64 columns.
+
+    Parameters
+    ----------
+    columns : column names, in order
+    window : keep only the newest `window` rows (None: keep everything)
+    """
+
+    def __init__(self, columns: list[str], window: int | None = None):
+        self.columns = list(columns)
+        self.index = {c: i for i, c in enumerate(self.columns)}
+        self.window = window
+        self._data = np.empty((window or 1024, len(self.columns)))
+        self._n = 0  # rows ever appended
+        self._start = 0  # ring-buffer start (bounded mode)
+
+    def __len__(self) -> int:
+        return min(self._n, self.window) if self.window else self._n
+
+    def append(self, row: np.ndarray) -> None:
+        """Append one row (values in `columns` order)."""
+        if self.window:
+            self._data[self._n % self.window] = row
+        else:
+            if self._n == self._data.shape[0]:
+                self._data = np.concatenate([self._data, np.empty_like(self._data)])
+            self._data[self._n] = row
+        self._n += 1
+
+    def array(self) -> np.ndarray:
+        """All kept rows, oldest first, as an (n, columns) array (a copy)."""
+        if not self.window or self._n <= self.window:
+            return self._data[: len(self)].copy()
+        k = self._n % self.window
+        return np.concatenate([self._data[k:], self._data[:k]])
+
+    def __getitem__(self, column: str) -> np.ndarray:
+        return self.array()[:, self.index[column]]
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        a = self.array()
+        return {c: a[:, i] for i, c in enumerate(self.columns)}
+
+    def truncate(self, n: int) -> None:
+        """Forget rows appended after the first n (to restore a snapshot)."""
+        self._n = min(self._n, n)
+
+    def save(self, path: str | Path) -> Path:
+        """Write CSV (``.csv``) or Parquet (``.parquet``), chosen by the extension."""
+        path = Path(path)
+        if path.suffix == ".csv":
+            np.savetxt(path, self.array(), delimiter=",", header=",".join(self.columns),
+                       comments="", fmt="%.10g")
+        elif path.suffix == ".parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+
+            pq.write_table(pa.table(self.as_dict()), path)
+        else:
+            raise ValueError(f"--out {path}: use a .csv or .parquet file name")
+        return path

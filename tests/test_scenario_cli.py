@@ -1,0 +1,113 @@
+"""Scenario validation, overrides, and the `flycore` command line."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from flycore import cli
+from flycore.scenario import ScenarioError, load, parse_override, validate
+from flycore.simulation import Simulation
+
+REQUIRED = ["t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "roll_rate",
+            "pitch_rate", "yaw_rate", "force_x", "force_y", "force_z"]
+
+
+def test_bad_field_names_the_field_and_the_allowed_range():
+    with pytest.raises(ScenarioError) as err:
+        validate({"dt": 0.5, "kinematics": {"frequency": 0}})
+    text = str(err.value)
+    assert "dt: Input should be less than or equal to 0.0002" in text
+    assert "kinematics.frequency: Input should be greater than 1" in text
+
+
+def test_unknown_field_is_rejected():
+    with pytest.raises(ScenarioError, match=r"aero\.wing\.elments: Extra inputs"):
+        validate({"aero": {"wing": {"elments": 3}}})
+
+
+def test_set_overrides_parse_values_as_yaml():
+    assert parse_override("wind.steady=[0.1, 0, 0]") == ("wind.steady", [0.1, 0, 0])
+    s = load("hover", ["kinematics.frequency=200", "wind.steady=[0.1, 0, 0]",
+                       "morphology.wings.0.hinge=[0, 0.0004, 0.0003]"])
+    assert s.kinematics.frequency == 200.0
+    assert s.wind.steady == (0.1, 0.0, 0.0)
+    assert s.morphology.wings[0].hinge == (0.0, 0.0004, 0.0003)
+
+
+def test_unknown_preset_lists_the_presets():
+    with pytest.raises(ScenarioError, match="presets: .*hover"):
+        load("no_such_preset")
+
+
+def test_kinematics_table_is_chosen_in_the_scenario(tmp_path):
+    from flycore.kinematics import DEFAULT_FOURIER, fourier_samples
+
+    table = np.degrees(fourier_samples(DEFAULT_FOURIER, 300))
+    np.savetxt(tmp_path / "beat.txt", np.column_stack([table[0], -table[2], table[1]]))
+    (tmp_path / "s.yaml").write_text(
+        "kinematics:\n  table: beat.txt\n  columns: [stroke, -rotation, deviation]\n"
+        "  frequency: 200\n")
+    sim = Simulation(load(str(tmp_path / "s.yaml")))
+    assert sim.plant.f0 == 200.0
+    assert sim.plant.baseline.stroke_amplitude == pytest.approx(
+        np.radians(table[0].max() - table[0].min()) / 2, rel=1e-3)
+
+
+def test_run_writes_the_documented_columns(tmp_path):
+    out = tmp_path / "run.csv"
+    assert cli.main(["run", "hover", "--duration", "0.01", "--out", str(out)]) == 0
+    with out.open() as f:
+        rows = list(csv.reader(f))
+    assert rows[0][: len(REQUIRED)] == REQUIRED
+    assert len(rows) - 1 == 21  # 0 … 10 ms every 0.5 ms
+    assert float(rows[-1][0]) == pytest.approx(0.01)
+
+
+def test_run_writes_parquet_and_honours_the_interval(tmp_path):
+    import pyarrow.parquet as pq
+
+    out = tmp_path / "run.parquet"
+    assert cli.main(["run", "--tethered", "--duration", "0.01", "--interval", "0.001",
+                     "--out", str(out)]) == 0
+    table = pq.read_table(out)
+    assert table.num_rows == 11
+    assert set(np.unique(table.column("z").to_numpy())) == {0.0}
+
+
+def test_info_json_reports_the_derived_quantities(capsys):
+    assert cli.main(["info", "hover", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    for key in ("body_mass", "wing_masses", "total_mass", "weight", "wing_length",
+                "mean_chord", "wingbeat_frequency", "time_step"):
+        assert key in info
+    assert info["weight"] == pytest.approx(info["total_mass"] * 9.81)
+
+
+def test_bad_set_exits_with_status_2_and_names_the_field():
+    proc = subprocess.run([sys.executable, "-m", "flycore.cli", "run", "hover", "--set",
+                           "kinematics.frequency=-3"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "kinematics.frequency" in proc.stderr
+
+
+def test_snapshot_restore_repeats_the_run_bit_for_bit():
+    sim = Simulation(load("hover", duration=0.02))
+    sim.advance(0.005)
+    snap = sim.snapshot()
+    sim.advance(0.005)
+    first = sim.recorder.array()
+    sim.restore(snap)
+    sim.advance(0.005)
+    np.testing.assert_array_equal(sim.recorder.array(), first)
+
+
+def test_bounded_recorder_keeps_the_newest_rows():
+    sim = Simulation(load("hover"), window=5)
+    sim.advance(0.005)
+    t = sim.recorder["t"]
+    assert len(t) == 5
+    np.testing.assert_allclose(t, [0.003, 0.0035, 0.004, 0.0045, 0.005])
