@@ -35,6 +35,7 @@ from flycore.rotations import (
     matvec3,
     named_rates,
     rotation_from_euler,
+    tmatvec3,
 )
 from flycore.scenario import Scenario
 from flycore.wind import wind_velocity
@@ -105,13 +106,19 @@ def _set_inertia(node, mp: morph.MassProperties) -> None:
 OUT_FORCE = slice(0, 3)      # total aerodynamic force (N, world)
 OUT_MOMENT = slice(3, 6)     # total aerodynamic moment about the body COM (N·m, world)
 OUT_WING_FORCE = slice(6, 9)  # wings only (N, world)
-OUT_SIZE = 9
+# First-order low-pass (time constant `smoothing`) of the body state, updated every
+# physics step so the wingbeat's ripple cannot alias into slower samplers:
+# [body angular velocity (rad/s, body frame FLU), COM velocity (m/s, world),
+#  COM position (m, world)].
+OUT_SMOOTH = slice(9, 18)
+OUT_SIZE = 18
 
 
 # Layout of the packed scalar parameters `scal` and coefficient rows `coef` of
 # `plant_kernel` (packed so the kernel's call costs few argument conversions).
 S_F0, S_STROKE_MEAN, S_AMPLITUDE, S_STROKE_PLANE, S_RHO, S_CR = 0, 1, 2, 3, 4, 5
 S_USE_ROT, S_USE_ADDED, S_BODY_ON, S_KP, S_KN, S_AREA, S_LENGTH = 6, 7, 8, 9, 10, 11, 12
+S_SMOOTH = 13
 C_LIFT, C_DRAG, C_CP, C_MOMENT_SIN, C_MOMENT_COS = 0, 1, 2, 3, 4
 
 
@@ -181,6 +188,12 @@ def plant_kernel(
     out[0:3] = f_tot
     out[3:6] = m_tot
     out[6:9] = f_wings
+    a = scal[S_SMOOTH]
+    w_local = tmatvec3(r_body, w_body)
+    for i in range(3):
+        out[9 + i] += a * (w_local[i] - out[9 + i])
+        out[12 + i] += a * (v_body[i] - out[12 + i])
+        out[15 + i] += a * (p_body[i] - out[15 + i])
     clock[0] = phase_next
     clock[1] = dt
     return 0
@@ -195,8 +208,10 @@ class Plant:
     model : a prebuilt FlyModel (built from the scenario when omitted)
     """
 
-    def __init__(self, scenario: Scenario, model: FlyModel | None = None):
+    def __init__(self, scenario: Scenario, model: FlyModel | None = None,
+                 smoothing: float = 0.01):
         self.scenario = scenario
+        self.smoothing = smoothing  # s, time constant of the smoothed state (OUT_SMOOTH)
         self.model = model or FlyModel.build(scenario)
         self.dt = scenario.dt
         kin = scenario.kinematics
@@ -256,7 +271,8 @@ class Plant:
         )
         wp, bp = a.wing, a.body
         b = self.baseline
-        scal = np.zeros(13)
+        scal = np.zeros(14)
+        scal[S_SMOOTH] = 1.0 - math.exp(-self.dt / self.smoothing)
         scal[[S_F0, S_STROKE_MEAN, S_AMPLITUDE, S_STROKE_PLANE]] = (
             self.f0, b.stroke_mean, b.stroke_amplitude, self.stroke_plane_angle)
         scal[[S_RHO, S_CR, S_USE_ROT, S_USE_ADDED]] = (
@@ -307,6 +323,7 @@ class Plant:
             dq[6 + 3 * k: 9 + 3 * k] = log_so3(r_now.T @ r_next) / eps
         self.skel.setPositions(q)
         self.skel.setVelocities(dq)
+        self.out[OUT_SMOOTH] = np.r_[self.r0.T @ dq[0:3], dq[3:6], q[3:6]]
 
     def _desired_rotation(self, phase: float, k: int) -> np.ndarray:
         b = self.baseline
@@ -385,6 +402,10 @@ class Plant:
     def frequency(self) -> float:
         """Current wingbeat frequency (Hz)."""
         return self.f0 + float(self.modes[3])
+
+    def smoothed(self) -> np.ndarray:
+        """Low-passed [ω_body (FLU, rad/s), v (world, m/s), p (world, m)] (OUT_SMOOTH)."""
+        return self.out[OUT_SMOOTH].copy()
 
     def body_rotation(self) -> np.ndarray:
         return exp_so3(self.skel.getPositions()[0:3])

@@ -16,6 +16,8 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from flycore.aero import BodyAeroParams, WingAeroParams
+from flycore.control import ControllerConfig
+from flycore.halteres import HaltereParams
 from flycore.wind import Vector, Wind
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
@@ -41,10 +43,12 @@ class WingConfig(_Strict):
 
     name: str
     side: Literal[1, -1] = Field(description="+1 left (hinge at +y), −1 right")
-    # Hinge on the dorsal thorax, in the body mesh frame (thorax centre origin): 0.05 mm
-    # ahead of the thorax centre, 0.36 mm lateral (fmech joint2body_cg lateral offset),
-    # 0.30 mm dorsal (the upper third of our 0.45 mm-high thorax).
-    hinge: Vector = Field((0.05e-3, 0.36e-3, 0.30e-3), description="m, body mesh frame")
+    # Hinge on the dorsal thorax, in the body mesh frame (thorax centre origin): 0.36 mm
+    # lateral (fmech joint2body_cg), 0.30 mm dorsal (upper third of the 0.45 mm-high
+    # thorax), and 0.25 mm behind the thorax centre — right above the body's COM — where
+    # the baseline wingbeat is in pitch trim at the hovering body angle (cycle-mean pitch
+    # torque 0.03 nN·m vs 2.1 nN·m per 10° of pitch mode), as a hovering fly is.
+    hinge: Vector = Field((-0.25e-3, 0.36e-3, 0.30e-3), description="m, body mesh frame")
     mesh: str | None = Field(None, description="STL/OBJ of the left wing (span +y), or None")
 
 
@@ -91,9 +95,9 @@ class Limits(_Strict):
 
 
 class KinematicsConfig(_Strict):
-    # 218 Hz: flybody's Drosophila wingbeat frequency (TuragaLab/flybody); fmech uses
-    # 200 Hz. With our body and wings, 218 Hz holds the tethered fly's weight (README).
-    frequency: float = Field(218.0, gt=1, le=2000, description="baseline wingbeat frequency (Hz)")
+    # 200 Hz: the wingbeat of the paper's authors' code (fmech; flybody uses 218 Hz). With
+    # our body and wings it makes the tethered cycle-mean lift ≈ the weight (docs/plant.md).
+    frequency: float = Field(200.0, gt=1, le=2000, description="baseline wingbeat frequency (Hz)")
     table: str | None = Field(None, description="digitised wingbeat file (degrees), or None")
     columns: list[str] = Field(
         ["stroke", "rotation", "deviation"],
@@ -148,11 +152,18 @@ class RecordConfig(_Strict):
     interval: float = Field(5e-4, gt=0, le=1.0, description="sampling interval (s)")
 
 
+class SensorsConfig(_Strict):
+    """Which sensory blocks run (their signals are recorded even in open loop)."""
+
+    halteres: bool = True
+    vision: bool = False
+
+
 class Scenario(_Strict):
     name: str = "custom"
     description: str = ""
     duration: float = Field(0.2, gt=0, le=3600, description="s")
-    # 2.5e-5 s (≈ 180 steps per 218 Hz wingbeat): cycle-mean forces and moments within
+    # 2.5e-5 s (200 steps per 200 Hz wingbeat): cycle-mean forces and moments within
     # 1 % of those at dt/4 (convergence study: docs/plant.md, `flycore bench --convergence`).
     dt: float = Field(2.5e-5, ge=1e-7, le=2e-4, description="physics time step (s)")
     seed: int = Field(0, ge=0)
@@ -165,6 +176,10 @@ class Scenario(_Strict):
     aero: AeroConfig = Field(default_factory=AeroConfig)
     wind: Wind = Field(default_factory=Wind)
     record: RecordConfig = Field(default_factory=RecordConfig)
+    sensors: SensorsConfig = Field(default_factory=SensorsConfig)
+    halteres: HaltereParams = Field(default_factory=HaltereParams)
+    controller: ControllerConfig | None = Field(
+        None, description="closed-loop control (None: baseline kinematics, open loop)")
 
     @model_validator(mode="after")
     def _tether(self) -> Scenario:

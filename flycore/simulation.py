@@ -9,20 +9,33 @@ restored, so a server can run it interactively and a sweep can run it headless.
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from pydantic import BaseModel, ValidationError
 
-from flycore.plant import Plant
+from flycore.control import FlightController
+from flycore.halteres import Halteres
+from flycore.kinematics import MODE_NAMES
+from flycore.plant import Divergence, Plant
 from flycore.recorder import Recorder
-from flycore.scenario import Scenario
+from flycore.rotations import exp_so3, named_rates
+from flycore.scenario import Scenario, ScenarioError
 
 STATE_COLUMNS = [
     "t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw",
     "roll_rate", "pitch_rate", "yaw_rate", "force_x", "force_y", "force_z",
     "roll_torque", "pitch_torque", "yaw_torque", "wing_phase", "frequency",
 ]
+HALTERE_COLUMNS = ["haltere_roll_rate", "haltere_pitch_rate", "haltere_yaw_rate"]
+ESTIMATE_NAMES = ["roll_rate", "pitch_rate", "yaw_rate", "forward_velocity",
+                  "lateral_velocity", "vertical_velocity", "altitude"]
+SETPOINT_COLUMNS = ["setpoint_pitch_rate", "setpoint_yaw_rate", "setpoint_roll_rate",
+                    "setpoint_forward_velocity", "setpoint_lateral_velocity",
+                    "setpoint_vertical_velocity", "setpoint_altitude"]
 
 
 @dataclass
@@ -32,6 +45,11 @@ class Task:
     name: str
     period: int
     run: Callable[[], None]
+
+
+# Scenario sections that may change while a simulation runs (the rest shapes the
+# model: changing them needs a new Simulation).
+LIVE_FIELDS = {"controller", "wind"}
 
 
 def steps_for(interval: float, dt: float, name: str) -> int:
@@ -51,16 +69,40 @@ class Simulation:
     window : recorder rows to keep (None keeps everything: headless runs)
     """
 
-    def __init__(self, scenario: Scenario, window: int | None = None):
+    def __init__(self, scenario: Scenario, window: int | None = None,
+                 controller: Any | None = None):
         self.scenario = scenario
-        self.plant = Plant(scenario)
+        tau = scenario.controller.sensing.time_constant if scenario.controller else 0.01
+        self.plant = Plant(scenario, smoothing=tau)
+        self.error: str | None = None  # set when the run diverged
+        dt = scenario.dt
+        self.tasks: list[Task] = []
         self.columns = list(STATE_COLUMNS)
+        self.halteres = None
+        if scenario.sensors.halteres:
+            self.halteres = Halteres(scenario.halteres)
+            self.tasks.append(Task("halteres", steps_for(1 / scenario.halteres.rate, dt,
+                                                         "halteres.rate"), self._halteres))
+            self.columns += HALTERE_COLUMNS
+        self.controller = controller
+        self.estimates: dict[str, float] = {}
+        if scenario.controller is not None or controller is not None:
+            cfg = scenario.controller
+            if cfg is not None and cfg.sensing.rates == "halteres" and self.halteres is None:
+                raise ScenarioError("controller.sensing.rates is 'halteres' but "
+                                    "sensors.halteres is false")
+            if self.controller is None:
+                self.controller = FlightController(cfg, self.plant.limits)
+            rate = cfg.rate if cfg is not None else 1000.0
+            self.control_period = steps_for(1 / rate, dt, "controller.rate")
+            self.tasks.append(Task("control", self.control_period, self._control))
+            self.columns += [f"estimate_{n}" for n in ESTIMATE_NAMES]
+            self.columns += SETPOINT_COLUMNS + list(MODE_NAMES)
+        self.tasks.append(Task("record", steps_for(scenario.record.interval, dt,
+                                                   "record.interval"), self._record))
         self.recorder = Recorder(self.columns, window=window)
-        self.tasks: list[Task] = [
-            Task("record", steps_for(scenario.record.interval, scenario.dt, "record.interval"),
-                 self._record),
-        ]
-        self._record()
+        for task in self.tasks:
+            task.run()
 
     # --- running -----------------------------------------------------------------
     @property
@@ -71,12 +113,20 @@ class Simulation:
         """Run `duration` seconds (rounded to whole steps), blocks at their rates.
 
         progress : called with the simulated seconds done after each chunk.
+        Raises Divergence (and keeps it in `error`) if the state becomes non-finite;
+        everything recorded until then is kept.
         """
+        if self.error:
+            raise Divergence(self.error)
         target = self.plant.steps + max(0, round(duration / self.plant.dt))
         while self.plant.steps < target:
             now = self.plant.steps
             nxt = min(now + t.period - now % t.period for t in self.tasks)
-            self.plant.step(min(nxt, target) - now)
+            try:
+                self.plant.step(min(nxt, target) - now)
+            except Divergence as err:
+                self.error = str(err)
+                raise
             for task in self.tasks:
                 if self.plant.steps % task.period == 0:
                     task.run()
@@ -89,10 +139,82 @@ class Simulation:
         self.advance(max(0.0, remaining), progress)
         return self.recorder
 
+    # --- blocks ----------------------------------------------------------------
+    def _body_rates(self) -> np.ndarray:
+        """True body angular velocity (rad/s, body frame FLU)."""
+        q = self.plant.skel.getPositions()
+        return exp_so3(q[0:3]).T @ self.plant.skel.getVelocities()[0:3]
+
+    def _halteres(self) -> None:
+        self.halteres.step(self.plant.t, self._body_rates(), self.plant.phase,
+                           self.plant.frequency)
+
+    def perceived(self) -> dict[str, float]:
+        """The 'ideal' estimates: the true state low-passed at every physics step
+        (`Plant.smoothed`), so the wingbeat ripple neither reaches the derivative terms
+        nor aliases into the control rate."""
+        smooth = self.plant.smoothed()
+        rates = named_rates(smooth[0:3])
+        vx, vy, vz = smooth[3:6]
+        yaw = self.plant.state()["yaw"]
+        c, s = math.cos(yaw), math.sin(yaw)
+        return {
+            "roll_rate": rates[0], "pitch_rate": rates[1], "yaw_rate": rates[2],
+            "forward_velocity": c * vx + s * vy, "lateral_velocity": -s * vx + c * vy,
+            "vertical_velocity": vz, "altitude": smooth[8],
+        }
+
+    def _control(self) -> None:
+        est = self.perceived()
+        cfg = self.scenario.controller
+        if self.halteres is not None and (cfg is None or cfg.sensing.rates == "halteres"):
+            est["roll_rate"], est["pitch_rate"], est["yaw_rate"] = self.halteres.estimate
+        self.estimates = est
+        dt = self.control_period * self.plant.dt
+        self.plant.set_modes(self.controller.step(self.plant.t, est, dt))
+
+    # --- live changes ------------------------------------------------------------
+    def set(self, path: str, value: Any) -> None:
+        """Change a scenario field while running (``controller.forward_velocity.setpoint``,
+        ``wind.steady``…). The value is validated; a bad one raises ScenarioError naming
+        the field and changes nothing."""
+        *parents, leaf = path.split(".")
+        node: Any = self.scenario
+        for key in parents:
+            node = node[int(key)] if isinstance(node, list) else getattr(node, key, None)
+            if node is None:
+                raise ScenarioError(f"{path}: no such field")
+        if not isinstance(node, BaseModel) or leaf not in type(node).model_fields:
+            raise ScenarioError(f"{path}: no such field")
+        if path.split(".")[0] not in LIVE_FIELDS:
+            raise ScenarioError(f"{path}: cannot change while running; live fields are "
+                                f"{sorted(LIVE_FIELDS)}")
+        try:
+            setattr(node, leaf, value)
+        except ValidationError as err:
+            msg = "; ".join(e["msg"] for e in err.errors())
+            raise ScenarioError(f"{path}: {msg} (got {value!r})") from None
+        if parents and parents[0] == "wind":
+            self.plant.wind_table = self.scenario.wind.compile()
+        if self.controller is not None and hasattr(self.controller, "rebind"):
+            self.controller.rebind()
+
     # --- recording ---------------------------------------------------------------
     def signals(self) -> dict[str, float]:
         """Every recorded signal now, by column name."""
-        return self.plant.state()
+        s = self.plant.state()
+        if self.halteres is not None:
+            for name, v in zip(HALTERE_COLUMNS, self.halteres.estimate, strict=True):
+                s[name] = v
+        if self.controller is not None:
+            for name in ESTIMATE_NAMES:
+                s[f"estimate_{name}"] = self.estimates.get(name, math.nan)
+            sig = getattr(self.controller, "signals", {})
+            for name in SETPOINT_COLUMNS:
+                s[name] = sig.get(name, math.nan)
+            for name, v in zip(MODE_NAMES, self.plant.modes, strict=True):
+                s[name] = v
+        return s
 
     def _record(self) -> None:
         s = self.signals()
@@ -129,7 +251,17 @@ class Simulation:
         self._restore_blocks(copy.deepcopy(snap["blocks"]))
 
     def _block_states(self) -> dict:
-        return {}
+        out = {"error": self.error, "estimates": dict(self.estimates)}
+        if self.halteres is not None:
+            out["halteres"] = self.halteres.state_dict()
+        if self.controller is not None:
+            out["controller"] = self.controller.state_dict()
+        return out
 
     def _restore_blocks(self, states: dict) -> None:
-        pass
+        self.error = states["error"]
+        self.estimates = states["estimates"]
+        if self.halteres is not None:
+            self.halteres.load_state_dict(states["halteres"])
+        if self.controller is not None:
+            self.controller.load_state_dict(states["controller"])

@@ -65,4 +65,4 @@ def test_frequency_change_keeps_the_wingbeat_phase_continuous():
     before = plant.phase
     plant.set_modes(ModeCommands(frequency_change=30.0))
     plant.step(1)
-    assert plant.phase - before == pytest.approx((218.0 + 30.0) * plant.dt, rel=1e-12)
+    assert plant.phase - before == pytest.approx((200.0 + 30.0) * plant.dt, rel=1e-12)

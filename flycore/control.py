@@ -1,0 +1,276 @@
+"""The paper's flight controllers (§II.E.2–5), as one block from estimates to modes.
+
+Each controller is a small class with a pydantic config (its gains and set-point,
+adjustable while running) and a `step` that maps estimates to a command. The
+`FlightController` chains them as the paper does: forward and lateral velocity (and the
+tunnel controller) set the angular-rate set-points; the angular-rate controller drives
+the pitch, yaw and roll modes; vertical velocity or altitude drive the throttle mode.
+
+Signs follow docs/conventions.md (pitch_rate nose-up positive, yaw_rate to the left).
+So the paper's equations keep their form and the gains carry the signs: to speed up
+forward a fly pitches nose-down, so `forward_velocity` gains are negative.
+
+Estimates come in a dict (`roll_rate, pitch_rate, yaw_rate` in rad/s;
+`forward_velocity, lateral_velocity, vertical_velocity` in m/s; `altitude` in m;
+`wfi`; `stripe_angle` in rad) built by the simulation from the sensors chosen in the
+scenario; a controller never reads the plant.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from flycore.kinematics import ModeCommands
+from flycore.signals import SetPoint, evaluate
+
+Gain = float
+
+
+class _Config(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+def _gain(default: float, unit: str, bound: float = 1e4, **kw) -> float:
+    return Field(default, ge=-bound, le=bound, allow_inf_nan=False, description=unit, **kw)
+
+
+# --- configs (scenario keys controller.<name>.<parameter>) ------------------------
+
+class AngularRateConfig(_Config):
+    """Eqs. 29–31: ⟨φ⟩ = G_p(ω*_pitch − ω_pitch), Δφ_LR = G_y(ω*_yaw − ω_yaw),
+    Δη = G_r(ω*_roll − ω_roll). Gains in rad of mode per rad/s of rate error.
+
+    Optional integral terms (`integral_*`, rad of mode per rad of integrated rate error,
+    default 0 = the paper's P law) make the law PI, as flies' pitch and roll corrections
+    are (Whitehead et al. 2015, J. Exp. Biol. 218:3508; Beatus et al. 2015): the
+    integrated rate error is an attitude error, which removes the steady-state error of
+    the velocity controllers that set these rates.
+    """
+
+    enabled: bool = True
+    gain_pitch: Gain = _gain(0.004, "G_p (rad per rad/s)")
+    gain_yaw: Gain = _gain(-0.004, "G_y (rad per rad/s)")
+    gain_roll: Gain = _gain(-0.001, "G_r (rad per rad/s)")
+    integral_pitch: Gain = _gain(0.0, "rad per rad")
+    integral_yaw: Gain = _gain(0.0, "rad per rad")
+    integral_roll: Gain = _gain(0.0, "rad per rad")
+    setpoint_pitch_rate: SetPoint = 0.0
+    setpoint_yaw_rate: SetPoint = 0.0
+    setpoint_roll_rate: SetPoint = 0.0
+
+
+class VelocityConfig(_Config):
+    """Eq. 32: rate set-point = G₀ e + G₁ ė, e = v* − v (m/s)."""
+
+    enabled: bool = False
+    gain_p: Gain = _gain(0.0, "G_{f,0} (rad/s per m/s)")
+    gain_d: Gain = _gain(0.0, "G_{f,1} (rad per m/s)")
+    setpoint: SetPoint = 0.0
+
+
+class ThrottleConfig(_Config):
+    """Eqs. 33–36: Δf and Δφ from a PI (vertical velocity) or PD (altitude) law."""
+
+    enabled: bool = False
+    gain_frequency_p: Gain = _gain(0.0, "G_{f,0} (Hz per unit error)")
+    gain_frequency_i: Gain = _gain(0.0, "G_{f,1} (Hz per unit error·s), vertical velocity")
+    gain_frequency_d: Gain = _gain(0.0, "G_{f,1} (Hz per unit error/s), altitude")
+    gain_amplitude_p: Gain = _gain(0.0, "G_{φ,0} (rad per unit error)")
+    gain_amplitude_i: Gain = _gain(0.0, "G_{φ,1} (rad per unit error·s)")
+    gain_amplitude_d: Gain = _gain(0.0, "G_{φ,1} (rad per unit error/s)")
+    setpoint: SetPoint = 0.0
+
+
+class TunnelConfig(_Config):
+    """Eqs. 37–38: ω*_yaw = G_WFI V_WFI, reversed while |σ| exceeds a threshold and the
+    command would turn the fly further from the tunnel's direction."""
+
+    enabled: bool = False
+    gain: Gain = _gain(0.0, "G_WFI (rad/s per unit WFI)", bound=1e9)
+    angle_threshold: float = Field(0.35, gt=0, le=math.pi / 2, description="σ threshold (rad)")
+
+
+class Sensing(_Config):
+    """Where each controller's estimate comes from."""
+
+    rates: Literal["halteres", "ideal"] = "halteres"
+    velocity: Literal["ideal"] = "ideal"
+    altitude: Literal["ideal"] = "ideal"
+    # Perceived (ideal) translational quantities are low-passed with this time constant
+    # so the wingbeat's ripple does not enter the derivative terms.
+    time_constant: float = Field(0.01, gt=0, le=1.0, description="s")
+
+
+class ControllerConfig(_Config):
+    rate: float = Field(1000.0, gt=0, le=1e5, description="control updates per second (Hz)")
+    sensing: Sensing = Field(default_factory=Sensing)
+    angular_rate: AngularRateConfig = Field(default_factory=AngularRateConfig)
+    forward_velocity: VelocityConfig = Field(default_factory=VelocityConfig)
+    lateral_velocity: VelocityConfig = Field(default_factory=VelocityConfig)
+    vertical_velocity: ThrottleConfig = Field(default_factory=ThrottleConfig)
+    altitude: ThrottleConfig = Field(default_factory=ThrottleConfig)
+    tunnel: TunnelConfig = Field(default_factory=TunnelConfig)
+
+
+# --- blocks -----------------------------------------------------------------------
+
+class _Derivative:
+    """Backward-difference derivative of an error sampled at the control rate."""
+
+    def __init__(self) -> None:
+        self.last: float | None = None
+
+    def __call__(self, error: float, dt: float) -> float:
+        d = 0.0 if self.last is None else (error - self.last) / dt
+        self.last = error
+        return d
+
+
+class VelocityControl:
+    """Eq. 32 for the forward (pitch-rate) or lateral (yaw-rate) velocity."""
+
+    def __init__(self, config: VelocityConfig, estimate: str):
+        self.config, self.estimate = config, estimate
+        self.derivative = _Derivative()
+
+    def step(self, t: float, est: dict, dt: float) -> tuple[float, float]:
+        """(rate set-point rad/s, velocity set-point m/s)."""
+        c = self.config
+        target = evaluate(c.setpoint, t)
+        error = target - est[self.estimate]
+        return c.gain_p * error + c.gain_d * self.derivative(error, dt), target
+
+
+class ThrottleControl:
+    """Eqs. 33–34 (PI on vertical velocity) or 35–36 (PD on altitude), clamped, with
+    conditional integration (anti-windup: the integral stops while the output is
+    saturated in the direction the error pushes it)."""
+
+    def __init__(self, config: ThrottleConfig, estimate: str, limits: dict):
+        self.config, self.estimate = config, estimate
+        self.f_limits = limits["frequency_change"]
+        self.a_limits = limits["amplitude_change"]
+        self.integral = 0.0
+        self.derivative = _Derivative()
+
+    def step(self, t: float, est: dict, dt: float) -> tuple[float, float, float]:
+        """(Δf Hz, Δφ rad, set-point)."""
+        c = self.config
+        target = evaluate(c.setpoint, t)
+        error = target - est[self.estimate]
+        d = self.derivative(error, dt)
+        trial = self.integral + error * dt
+
+        def law(integral: float) -> tuple[float, float]:
+            df = c.gain_frequency_p * error + c.gain_frequency_i * integral + c.gain_frequency_d * d
+            da = c.gain_amplitude_p * error + c.gain_amplitude_i * integral + c.gain_amplitude_d * d
+            return df, da
+
+        df, da = law(trial)
+        saturated = not (self.f_limits[0] <= df <= self.f_limits[1]) or not (
+            self.a_limits[0] <= da <= self.a_limits[1])
+        if not saturated:
+            self.integral = trial
+        df, da = law(self.integral)
+        return (min(max(df, self.f_limits[0]), self.f_limits[1]),
+                min(max(da, self.a_limits[0]), self.a_limits[1]), target)
+
+
+class TunnelControl:
+    """Eqs. 37–38 with the σ sign switch of §II.E.5."""
+
+    def __init__(self, config: TunnelConfig):
+        self.config = config
+
+    def step(self, est: dict) -> float:
+        c = self.config
+        command = c.gain * est["wfi"]
+        sigma = est["stripe_angle"]
+        # σ > 0: the tunnel runs to the left of the heading (the fly is yawed right), so
+        # a left turn (ω > 0) reduces |σ|. Past the threshold, a command that would turn
+        # further away is reversed: the fly stops turning before it overshoots the axis.
+        if abs(sigma) > c.angle_threshold and command * sigma < 0:
+            command = -command
+        return command
+
+
+class FlightController:
+    """The paper's control model: estimates → deformation-mode commands.
+
+    Parameters
+    ----------
+    config : ControllerConfig (held by reference: changing it changes the controller)
+    limits : kinematics limits in SI units (Plant.limits), for the throttle clamps
+    """
+
+    def __init__(self, config: ControllerConfig, limits: dict):
+        self.config = config
+        self.forward = VelocityControl(config.forward_velocity, "forward_velocity")
+        self.lateral = VelocityControl(config.lateral_velocity, "lateral_velocity")
+        self.vertical = ThrottleControl(config.vertical_velocity, "vertical_velocity", limits)
+        self.altitude = ThrottleControl(config.altitude, "altitude", limits)
+        self.tunnel = TunnelControl(config.tunnel)
+        self.rate_integral = [0.0, 0.0, 0.0]  # ∫(ω* − ω) dt for pitch, yaw, roll (rad)
+        self.signals: dict[str, float] = {}
+
+    def rebind(self) -> None:
+        """Point the blocks at the (possibly replaced) sub-configs."""
+        c = self.config
+        self.forward.config, self.lateral.config = c.forward_velocity, c.lateral_velocity
+        self.vertical.config, self.altitude.config = c.vertical_velocity, c.altitude
+        self.tunnel.config = c.tunnel
+
+    def step(self, t: float, est: dict, dt: float) -> ModeCommands:
+        """Mode commands at time t (s) from the estimates; dt is the control interval."""
+        c = self.config
+        rate = c.angular_rate
+        sp_pitch = evaluate(rate.setpoint_pitch_rate, t)
+        sp_yaw = evaluate(rate.setpoint_yaw_rate, t)
+        sp_roll = evaluate(rate.setpoint_roll_rate, t)
+        sig = {}
+        if c.forward_velocity.enabled:
+            sp_pitch, sig["setpoint_forward_velocity"] = self.forward.step(t, est, dt)
+        if c.lateral_velocity.enabled:
+            sp_yaw, sig["setpoint_lateral_velocity"] = self.lateral.step(t, est, dt)
+        if c.tunnel.enabled:
+            sp_yaw = self.tunnel.step(est)
+        modes = ModeCommands()
+        if rate.enabled:
+            errors = (sp_pitch - est["pitch_rate"], sp_yaw - est["yaw_rate"],
+                      sp_roll - est["roll_rate"])
+            integral = self.rate_integral
+            for i, e in enumerate(errors):
+                integral[i] += e * dt
+            modes.stroke_mean = rate.gain_pitch * errors[0] + rate.integral_pitch * integral[0]
+            modes.stroke_amplitude_difference = (
+                rate.gain_yaw * errors[1] + rate.integral_yaw * integral[1])
+            modes.stroke_plane_difference = (
+                rate.gain_roll * errors[2] + rate.integral_roll * integral[2])
+        for name, block in (("vertical_velocity", self.vertical), ("altitude", self.altitude)):
+            if getattr(c, name).enabled:
+                df, da, sig[f"setpoint_{name}"] = block.step(t, est, dt)
+                modes.frequency_change += df
+                modes.amplitude_change += da
+        sig.update(setpoint_pitch_rate=sp_pitch, setpoint_yaw_rate=sp_yaw,
+                   setpoint_roll_rate=sp_roll)
+        self.signals = sig
+        return modes
+
+    def state_dict(self) -> dict:
+        return {
+            "forward": self.forward.derivative.last, "lateral": self.lateral.derivative.last,
+            "vertical": (self.vertical.integral, self.vertical.derivative.last),
+            "altitude": (self.altitude.integral, self.altitude.derivative.last),
+            "signals": dict(self.signals), "rate_integral": list(self.rate_integral),
+        }
+
+    def load_state_dict(self, s: dict) -> None:
+        self.forward.derivative.last = s["forward"]
+        self.lateral.derivative.last = s["lateral"]
+        self.vertical.integral, self.vertical.derivative.last = s["vertical"]
+        self.altitude.integral, self.altitude.derivative.last = s["altitude"]
+        self.signals = dict(s["signals"])
+        self.rate_integral = list(s["rate_integral"])

@@ -1,0 +1,121 @@
+"""The controller blocks alone, fed made-up estimates (paper Eqs. 29–38)."""
+
+import math
+
+import pytest
+
+from flycore.control import ControllerConfig, FlightController
+from flycore.scenario import ScenarioError, load
+from flycore.signals import Sine, Step, Table, evaluate
+from flycore.simulation import Simulation
+
+LIMITS = {"stroke_mean": (-0.5, 0.5), "stroke_amplitude_difference": (-0.7, 0.7),
+          "stroke_plane_difference": (-0.5, 0.5), "frequency_change": (-40.0, 40.0),
+          "amplitude_change": (-0.7, 0.4)}
+ZERO = {"roll_rate": 0.0, "pitch_rate": 0.0, "yaw_rate": 0.0, "forward_velocity": 0.0,
+        "lateral_velocity": 0.0, "vertical_velocity": 0.0, "altitude": 0.0, "wfi": 0.0,
+        "stripe_angle": 0.0}
+
+
+def controller(**sections) -> FlightController:
+    return FlightController(ControllerConfig(**sections), LIMITS)
+
+
+def test_angular_rate_law_is_proportional_to_the_rate_errors():  # Eqs. 30–31
+    c = controller(angular_rate={"gain_pitch": 0.01, "gain_yaw": -0.02, "gain_roll": -0.03,
+                                 "setpoint_pitch_rate": 2.0})
+    m = c.step(0.0, ZERO | {"pitch_rate": 0.5, "yaw_rate": 1.0, "roll_rate": -2.0}, 1e-3)
+    assert m.stroke_mean == pytest.approx(0.01 * 1.5)
+    assert m.stroke_amplitude_difference == pytest.approx(-0.02 * -1.0)
+    assert m.stroke_plane_difference == pytest.approx(-0.03 * 2.0)
+
+
+def test_forward_velocity_sets_the_pitch_rate_setpoint():  # Eq. 32
+    c = controller(forward_velocity={"enabled": True, "gain_p": -2.0, "gain_d": -0.5,
+                                     "setpoint": 0.3},
+                   angular_rate={"gain_pitch": 1.0})
+    c.step(0.0, ZERO | {"forward_velocity": 0.1}, 0.01)
+    c.step(0.01, ZERO | {"forward_velocity": 0.12}, 0.01)
+    # e = 0.18, ė = (0.18 − 0.2)/0.01 = −2: ω* = −2·0.18 − 0.5·(−2) = 0.64
+    assert c.signals["setpoint_pitch_rate"] == pytest.approx(0.64)
+
+
+def climb(gain_i: float) -> float:
+    """Vertical speed after 2 s of a first-order climb under the PI law:
+    dv/dt = 0.1 m/s² per Hz of Δf − v/0.05 s − 2 m/s² (a constant load)."""
+    c = controller(vertical_velocity={"enabled": True, "gain_frequency_p": 50.0,
+                                      "gain_frequency_i": gain_i, "setpoint": 0.1})
+    v, dt = 0.0, 1e-3
+    for i in range(2000):
+        m = c.step(i * dt, ZERO | {"vertical_velocity": v}, dt)
+        v += dt * (0.1 * m.frequency_change - v / 0.05 - 2.0)
+    return v
+
+
+def test_vertical_velocity_integral_removes_the_steady_error():  # Eqs. 33–34
+    with_i, p_only = climb(2000.0), climb(0.0)
+    print(f"v after 2 s: PI {with_i:.5f}, P only {p_only:.5f} m/s (set-point 0.1)")
+    assert with_i == pytest.approx(0.1, abs=1e-4)
+    assert abs(p_only - 0.1) > 0.05
+
+
+def test_throttle_is_clamped_and_the_integral_does_not_wind_up():
+    c = controller(vertical_velocity={"enabled": True, "gain_frequency_p": 100.0,
+                                      "gain_frequency_i": 1000.0, "setpoint": 1.0})
+    for i in range(1000):
+        m = c.step(i * 1e-3, ZERO, 1e-3)
+        assert m.frequency_change <= 40.0
+    assert m.frequency_change == 40.0
+    # Saturated from the start: the integral stayed where the output first hit the clamp.
+    assert c.vertical.integral * 1000.0 + 100.0 <= 40.0 + 1e-9 + 100.0
+
+
+def test_altitude_law_is_proportional_derivative():  # Eqs. 35–36
+    c = controller(altitude={"enabled": True, "gain_amplitude_p": 2.0,
+                             "gain_amplitude_d": 0.1, "setpoint": 0.01})
+    c.step(0.0, ZERO, 1e-3)
+    m = c.step(1e-3, ZERO | {"altitude": 0.001}, 1e-3)
+    # e = 0.009, ė = −1 m/s: Δφ = 2·0.009 + 0.1·(−1) = −0.082
+    assert m.amplitude_change == pytest.approx(-0.082)
+
+
+def test_tunnel_law_follows_the_wide_field_output_and_switches_past_the_threshold():
+    c = controller(tunnel={"enabled": True, "gain": -2.0, "angle_threshold": 0.3},
+                   angular_rate={"gain_yaw": 1.0})
+    c.step(0.0, ZERO | {"wfi": 0.5, "stripe_angle": 0.1}, 1e-3)  # Eq. 38
+    assert c.signals["setpoint_yaw_rate"] == pytest.approx(-1.0)
+    # |σ| > threshold and a right turn (ω* < 0) would turn further from the axis (σ > 0
+    # means a left turn reduces σ): the command reverses.
+    c.step(0.0, ZERO | {"wfi": 0.5, "stripe_angle": 0.5}, 1e-3)
+    assert c.signals["setpoint_yaw_rate"] == pytest.approx(1.0)
+    c.step(0.0, ZERO | {"wfi": -0.5, "stripe_angle": 0.5}, 1e-3)  # already turning back
+    assert c.signals["setpoint_yaw_rate"] == pytest.approx(1.0)
+
+
+def test_setpoint_signals():
+    assert evaluate(0.3, 5.0) == 0.3
+    sine = Sine(amplitude=2.0, frequency=5.0, start=0.1)
+    assert sine(0.05) == 0.0 and sine(0.15) == pytest.approx(2.0)
+    assert Step(before=0.0, after=0.3, time=0.1)(0.1) == 0.3
+    assert Table(t=[0, 1], value=[0, 2])(0.25) == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="same length"):
+        Table(t=[0, 1], value=[0])
+
+
+def test_gains_and_setpoints_change_while_running():
+    sim = Simulation(load("hover", **{"controller.forward_velocity.enabled": True}))
+    sim.advance(0.005)
+    sim.set("controller.forward_velocity.setpoint", 0.4)
+    sim.set("controller.angular_rate.gain_pitch", 0.003)
+    sim.advance(0.005)
+    assert sim.controller.signals["setpoint_forward_velocity"] == 0.4
+    assert sim.controller.config.angular_rate.gain_pitch == 0.003
+    with pytest.raises(ScenarioError, match=r"controller\.angular_rate\.gain_pitch"):
+        sim.set("controller.angular_rate.gain_pitch", math.nan)
+    with pytest.raises(ScenarioError, match="no such field"):
+        sim.set("controller.forward_velocity.setpont", 0.4)
+    assert sim.controller.config.angular_rate.gain_pitch == 0.003
+    n = len(sim.recorder)
+    sim.set("wind.steady", [0.2, 0.0, 0.0])
+    sim.advance(0.005)
+    assert len(sim.recorder) == n + 10
