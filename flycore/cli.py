@@ -97,6 +97,18 @@ def cmd_presets(args) -> int:
     return 0
 
 
+def cmd_figures(args) -> int:
+    from tqdm import tqdm
+
+    from flycore.figures import SPEEDS, make_figures
+
+    with tqdm(total=4 + len(SPEEDS), unit="run", disable=not sys.stderr.isatty()) as bar:
+        paths = make_figures(args.out, progress=bar.update)
+    for p in paths:
+        print(p)
+    return 0
+
+
 def cmd_bench(args) -> int:
     from benchmarks.plant import bench_plant, convergence
 
@@ -150,6 +162,10 @@ def main(argv: list[str] | None = None) -> int:
 
     p = sub.add_parser("presets", help="list the preset scenarios")
     p.set_defaults(func=cmd_presets)
+
+    p = sub.add_parser("figures", help="reproduce the paper's Figures 10–13 as PNG")
+    p.add_argument("--out", type=Path, default=Path("figures"), help="output directory")
+    p.set_defaults(func=cmd_figures)
 
     p = sub.add_parser("bench", help="benchmark figures (docs/benchmarks.md)")
     p.add_argument("--json", action="store_true", help="one JSON object")

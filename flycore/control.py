@@ -57,18 +57,33 @@ class AngularRateConfig(_Config):
     integral_pitch: Gain = _gain(0.0, "rad per rad")
     integral_yaw: Gain = _gain(0.0, "rad per rad")
     integral_roll: Gain = _gain(0.0, "rad per rad")
+    # (Δφ_LR, Δη) = mixing · (yaw command, roll command). The identity is the paper's law.
+    # With the stroke plane tilted from the body axes each mode torques both roll and yaw
+    # (docs/conventions.md); the inverse of the measured map decouples them.
+    mixing: tuple[tuple[float, float], tuple[float, float]] = ((1.0, 0.0), (0.0, 1.0))
     setpoint_pitch_rate: SetPoint = 0.0
     setpoint_yaw_rate: SetPoint = 0.0
     setpoint_roll_rate: SetPoint = 0.0
 
 
 class VelocityConfig(_Config):
-    """Eq. 32: rate set-point = G₀ e + G₁ ė, e = v* − v (m/s)."""
+    """Eq. 32: rate set-point = G₀ e + G₁ ė, e = v* − v (m/s).
+
+    `gain_i` (default 0, the paper's PD law) adds G_i ∫e dt: it absorbs a constant bias
+    of the rate estimate (the haltere estimator rectifies the wingbeat's body ripple)
+    that a PD law would turn into a steady velocity error.
+    """
 
     enabled: bool = False
     gain_p: Gain = _gain(0.0, "G_{f,0} (rad/s per m/s)")
     gain_d: Gain = _gain(0.0, "G_{f,1} (rad per m/s)")
+    gain_i: Gain = _gain(0.0, "rad/s per m")
     setpoint: SetPoint = 0.0
+    # The rate set-point it drives. The paper steers lateral velocity through yaw; in
+    # forward flight a yaw turns the heading but not the velocity, and banking (roll)
+    # is what redirects it — `roll` makes that choice available.
+    axis: Literal["pitch", "yaw", "roll"] | None = Field(
+        None, description="rate set-point driven (default: pitch forward, yaw lateral)")
 
 
 class ThrottleConfig(_Config):
@@ -86,11 +101,34 @@ class ThrottleConfig(_Config):
 
 class TunnelConfig(_Config):
     """Eqs. 37–38: ω*_yaw = G_WFI V_WFI, reversed while |σ| exceeds a threshold and the
-    command would turn the fly further from the tunnel's direction."""
+    command would turn the fly further from the tunnel's direction.
+
+    With a positive gain and no stripe in view this is the classic syndirectional
+    optomotor response (the fly turns with the image motion).
+
+    Eq. 37 says V_WFI = −2√2 ω_yaw + c p. `rotation_gain` (WFI units per rad/s, from a
+    calibration rotating the fly in the scene) removes the rotational part with the
+    yaw-rate estimate, V_WFI + rotation_gain·ω̂_yaw = c p, so the law steers on the
+    lateral position alone (0: the paper's law); `position_gain` (WFI units per m, from
+    a calibration translating the fly off the mid-line at the flight speed) turns that
+    into the visual estimate p̂ (recorded as `estimate_lateral_position`). Both are
+    measured by `flycore.calibration.tunnel_gains`.
+    """
 
     enabled: bool = False
     gain: Gain = _gain(0.0, "G_WFI (rad/s per unit WFI)", bound=1e9)
     angle_threshold: float = Field(0.35, gt=0, le=math.pi / 2, description="σ threshold (rad)")
+    rotation_gain: float = Field(0.0, ge=-1e6, le=1e6, allow_inf_nan=False,
+                                 description="WFI per rad/s of yaw")
+    position_gain: float = Field(0.0, ge=-1e9, le=1e9, allow_inf_nan=False,
+                                 description="WFI per m of lateral position (0: no p̂)")
+    # The yaw-rate estimate is low-passed with this time constant before it cancels the
+    # rotational part, so it lags as the visual pathway does (t_p + τ = 15 + 35 ms,
+    # paper Eqs. 14–15) and feeds no fast yaw-rate feedback into the set-point.
+    rotation_time_constant: float = Field(0.05, gt=0, le=1.0, description="s")
+    # p̂ is smoothed over the texture's flicker (the walls' checks sweep past at tens of
+    # hertz); the control law uses the unsmoothed output, as Eq. 38 does.
+    position_time_constant: float = Field(0.1, gt=0, le=10.0, description="s")
 
 
 class Sensing(_Config):
@@ -118,14 +156,16 @@ class ControllerConfig(_Config):
 # --- blocks -----------------------------------------------------------------------
 
 class _Derivative:
-    """Backward-difference derivative of an error sampled at the control rate."""
+    """d/dt (v* − v) taken as −dv/dt: the backward difference of the estimate at the
+    control rate. Equal to the paper's ė for a constant set-point, and without the
+    impulse ("derivative kick") that a step in the set-point would put into ė."""
 
     def __init__(self) -> None:
         self.last: float | None = None
 
-    def __call__(self, error: float, dt: float) -> float:
-        d = 0.0 if self.last is None else (error - self.last) / dt
-        self.last = error
+    def __call__(self, estimate: float, dt: float) -> float:
+        d = 0.0 if self.last is None else -(estimate - self.last) / dt
+        self.last = estimate
         return d
 
 
@@ -135,13 +175,17 @@ class VelocityControl:
     def __init__(self, config: VelocityConfig, estimate: str):
         self.config, self.estimate = config, estimate
         self.derivative = _Derivative()
+        self.integral = 0.0
 
     def step(self, t: float, est: dict, dt: float) -> tuple[float, float]:
         """(rate set-point rad/s, velocity set-point m/s)."""
         c = self.config
         target = evaluate(c.setpoint, t)
         error = target - est[self.estimate]
-        return c.gain_p * error + c.gain_d * self.derivative(error, dt), target
+        self.integral += error * dt
+        d = self.derivative(est[self.estimate], dt)
+        rate = c.gain_p * error + c.gain_d * d + c.gain_i * self.integral
+        return rate, target
 
 
 class ThrottleControl:
@@ -161,7 +205,7 @@ class ThrottleControl:
         c = self.config
         target = evaluate(c.setpoint, t)
         error = target - est[self.estimate]
-        d = self.derivative(error, dt)
+        d = self.derivative(est[self.estimate], dt)
         trial = self.integral + error * dt
 
         def law(integral: float) -> tuple[float, float]:
@@ -184,10 +228,29 @@ class TunnelControl:
 
     def __init__(self, config: TunnelConfig):
         self.config = config
+        self.yaw_rate = 0.0  # the low-passed yaw-rate estimate (rad/s)
+        self.position = math.nan  # the smoothed visual estimate p̂ (m)
 
-    def step(self, est: dict) -> float:
+    def translational_wfi(self, est: dict) -> float:
+        """V_WFI with its rotational part (Eq. 37) removed by the yaw-rate estimate."""
+        return est["wfi"] + self.config.rotation_gain * self.yaw_rate
+
+    def lateral_position(self, est: dict, dt: float) -> float:
+        """Visual estimate p̂ of the lateral position (m, + left), or NaN if uncalibrated."""
         c = self.config
-        command = c.gain * est["wfi"]
+        if not c.position_gain or not math.isfinite(est["wfi"]):
+            return self.position
+        p = self.translational_wfi(est) / c.position_gain
+        if not math.isfinite(self.position):
+            self.position = p
+        self.position += (1.0 - math.exp(-dt / c.position_time_constant)) * (p - self.position)
+        return self.position
+
+    def step(self, est: dict, dt: float) -> float:
+        c = self.config
+        self.yaw_rate += (1.0 - math.exp(-dt / c.rotation_time_constant)) * (
+            est["yaw_rate"] - self.yaw_rate)
+        command = c.gain * self.translational_wfi(est)
         sigma = est["stripe_angle"]
         # σ > 0: the tunnel runs to the left of the heading (the fly is yawed right), so
         # a left turn (ω > 0) reduces |σ|. Past the threshold, a command that would turn
@@ -231,12 +294,16 @@ class FlightController:
         sp_yaw = evaluate(rate.setpoint_yaw_rate, t)
         sp_roll = evaluate(rate.setpoint_roll_rate, t)
         sig = {}
-        if c.forward_velocity.enabled:
-            sp_pitch, sig["setpoint_forward_velocity"] = self.forward.step(t, est, dt)
-        if c.lateral_velocity.enabled:
-            sp_yaw, sig["setpoint_lateral_velocity"] = self.lateral.step(t, est, dt)
+        sp = {"pitch": sp_pitch, "yaw": sp_yaw, "roll": sp_roll}
+        for block, default in ((self.forward, "pitch"), (self.lateral, "yaw")):
+            if block.config.enabled:
+                rate_sp, target = block.step(t, est, dt)
+                sp[block.config.axis or default] = rate_sp
+                sig[f"setpoint_{block.estimate}"] = target
+        sp_pitch, sp_yaw, sp_roll = sp["pitch"], sp["yaw"], sp["roll"]
         if c.tunnel.enabled:
-            sp_yaw = self.tunnel.step(est)
+            sp_yaw = self.tunnel.step(est, dt)
+            sig["estimate_lateral_position"] = self.tunnel.lateral_position(est, dt)
         modes = ModeCommands()
         if rate.enabled:
             errors = (sp_pitch - est["pitch_rate"], sp_yaw - est["yaw_rate"],
@@ -245,10 +312,11 @@ class FlightController:
             for i, e in enumerate(errors):
                 integral[i] += e * dt
             modes.stroke_mean = rate.gain_pitch * errors[0] + rate.integral_pitch * integral[0]
-            modes.stroke_amplitude_difference = (
-                rate.gain_yaw * errors[1] + rate.integral_yaw * integral[1])
-            modes.stroke_plane_difference = (
-                rate.gain_roll * errors[2] + rate.integral_roll * integral[2])
+            yaw = rate.gain_yaw * errors[1] + rate.integral_yaw * integral[1]
+            roll = rate.gain_roll * errors[2] + rate.integral_roll * integral[2]
+            (a, b), (c_, d) = rate.mixing
+            modes.stroke_amplitude_difference = a * yaw + b * roll
+            modes.stroke_plane_difference = c_ * yaw + d * roll
         for name, block in (("vertical_velocity", self.vertical), ("altitude", self.altitude)):
             if getattr(c, name).enabled:
                 df, da, sig[f"setpoint_{name}"] = block.step(t, est, dt)
@@ -261,16 +329,19 @@ class FlightController:
 
     def state_dict(self) -> dict:
         return {
-            "forward": self.forward.derivative.last, "lateral": self.lateral.derivative.last,
+            "forward": (self.forward.integral, self.forward.derivative.last),
+            "lateral": (self.lateral.integral, self.lateral.derivative.last),
             "vertical": (self.vertical.integral, self.vertical.derivative.last),
             "altitude": (self.altitude.integral, self.altitude.derivative.last),
             "signals": dict(self.signals), "rate_integral": list(self.rate_integral),
+            "tunnel": (self.tunnel.yaw_rate, self.tunnel.position),
         }
 
     def load_state_dict(self, s: dict) -> None:
-        self.forward.derivative.last = s["forward"]
-        self.lateral.derivative.last = s["lateral"]
+        self.forward.integral, self.forward.derivative.last = s["forward"]
+        self.lateral.integral, self.lateral.derivative.last = s["lateral"]
         self.vertical.integral, self.vertical.derivative.last = s["vertical"]
         self.altitude.integral, self.altitude.derivative.last = s["altitude"]
         self.signals = dict(s["signals"])
         self.rate_integral = list(s["rate_integral"])
+        self.tunnel.yaw_rate, self.tunnel.position = s["tunnel"]

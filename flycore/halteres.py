@@ -98,6 +98,8 @@ class HaltereParams(BaseModel):
         window at 200 Hz gives ~1e-2 (measured), an empty or stopped one 0.
     normalize_dc : bool
         Divide G(s) by G(0) so the settled estimates are in rad/s (module docstring).
+    response, response_time_constant : the response filter: the paper's G(s) (default)
+        or a first-order low-pass of time constant τ (s), unit DC gain.
     ideal : bool
         Ideal sensor: the raw estimates are the true rates (forces still computed).
     ideal_filter : bool
@@ -119,6 +121,10 @@ class HaltereParams(BaseModel):
     eq22_guard: float = Field(0.05, gt=0.0, lt=1.0)
     fit_guard: float = Field(1e-6, gt=0.0, lt=1.0)
     normalize_dc: bool = True
+    # "paper": G(s) of Eq. 27. "first_order": 1/(τs + 1) instead — a faster neural
+    # response (≈ τ), for control loops that the 4 Hz bandwidth of G(s) cannot stabilise.
+    response: Literal["paper", "first_order"] = "paper"
+    response_time_constant: float = Field(0.01, gt=0.0, le=1.0)
     ideal: bool = False
     ideal_filter: bool = False
 
@@ -326,7 +332,10 @@ class Halteres:
         self._len = p.n_lags * self._s + 1  # ring length: newest .. N·stride samples back
         # ZOH is exact for the staircase the block feeds the filter (one estimate per sample)
         # and keeps G(0); at 10 kHz vs |s| ≈ 12 rad/s it is indistinguishable from Tustin.
-        a, b, c, d = signal.tf2ss(*response_filter(p.normalize_dc))
+        if p.response == "paper":
+            a, b, c, d = signal.tf2ss(*response_filter(p.normalize_dc))
+        else:
+            a, b, c, d = signal.tf2ss([1.0], [p.response_time_constant, 1.0])
         ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, d), 1.0 / p.rate, method="zoh")
         self._Ad, self._Bd = np.ascontiguousarray(ad), np.ascontiguousarray(bd)
         self._Cd, self._Dd = np.ascontiguousarray(cd).ravel(), float(dd[0, 0])

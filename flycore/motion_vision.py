@@ -152,6 +152,13 @@ class Photoreceptors:
         """Forget the input history (the next step re-initialises it)."""
         self._started = False
 
+    def state_dict(self) -> dict:
+        return {"history": self._history.copy(), "pos": self._pos, "started": self._started}
+
+    def load_state_dict(self, s: dict) -> None:
+        self._history[:] = s["history"]
+        self._pos, self._started = s["pos"], s["started"]
+
     def step(self, luminance: np.ndarray) -> np.ndarray:
         """Advance one sample; returns the (n,) float32 output (an internal buffer)."""
         x = np.asarray(luminance, dtype=np.float32)
@@ -223,6 +230,14 @@ class EMDArray:
     def reset(self) -> None:
         """Forget the delay state (the next step re-initialises it)."""
         self._started = False
+
+    def state_dict(self) -> dict:
+        return {"state": self._state.copy(), "delayed": self._delayed.copy(),
+                "started": self._started}
+
+    def load_state_dict(self, s: dict) -> None:
+        self._state[:], self._delayed[:] = s["state"], s["delayed"]
+        self._started = s["started"]
 
     def step(self, v: np.ndarray) -> np.ndarray:
         """Advance one sample with photoreceptor outputs ``v`` (n,); returns (E,) float32
@@ -445,6 +460,16 @@ class Vision:
         """Forget the filter states (photoreceptors, EMD delays)."""
         self.photoreceptors.reset()
         self.emds.reset()
+
+    def state_dict(self) -> dict:
+        """The filter states, for a simulation snapshot."""
+        return {"photoreceptors": self.photoreceptors.state_dict(),
+                "emds": self.emds.state_dict(), "rgb": self._rgb.copy()}
+
+    def load_state_dict(self, s: dict) -> None:
+        self.photoreceptors.load_state_dict(s["photoreceptors"])
+        self.emds.load_state_dict(s["emds"])
+        self._rgb[:] = s["rgb"]
 
     def step(self, position: np.ndarray, R_world_from_head: np.ndarray) -> dict[str, float]:
         """One vision sample at a head pose.

@@ -63,6 +63,7 @@ class FlyModel:
     body: morph.MassProperties
     wings: tuple[WingModel, ...]
     planform: morph.Planform
+    eye: np.ndarray  # eye position (m, body frame: origin at the COM)
 
     @classmethod
     def build(cls, scenario: Scenario) -> FlyModel:
@@ -88,7 +89,7 @@ class FlyModel:
                 )
             )
         return cls(body_mesh, body.__class__(body.mass, np.zeros(3), body.inertia),
-                   tuple(wings), planform)
+                   tuple(wings), planform, np.array(m.eye_position) - body.com)
 
     @property
     def total_mass(self) -> float:

@@ -18,6 +18,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from flycore.aero import BodyAeroParams, WingAeroParams
 from flycore.control import ControllerConfig
 from flycore.halteres import HaltereParams
+from flycore.motion_vision import VisionParams
+from flycore.scene import Scene
 from flycore.wind import Vector, Wind
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
@@ -62,6 +64,8 @@ class MorphologyConfig(_Strict):
     density: float = Field(1000.0, gt=0, le=1e5, description="kg/m³ (paper: water)")
     planform: PlanformConfig = Field(default_factory=PlanformConfig)
     wings: list[WingConfig] = Field(default_factory=_default_wings, min_length=1, max_length=8)
+    # The eye's viewpoint: the head centre of the generated body (flycore.morphology).
+    eye_position: Vector = Field((0.80e-3, 0.0, 0.0), description="m, body mesh frame")
     # Stroke plane tilted from the long axis by the hovering body angle, so the stroke
     # plane is horizontal in hover, as in hovering Drosophila (Fry, Sayaman & Dickinson
     # 2005, J. Exp. Biol. 208:2303).
@@ -152,6 +156,33 @@ class RecordConfig(_Strict):
     interval: float = Field(5e-4, gt=0, le=1.0, description="sampling interval (s)")
 
 
+class SceneFactory(_Strict):
+    """A demo scene by name (flycore.scene.open_field / drum / tunnel) and its options."""
+
+    factory: Literal["open_field", "drum", "tunnel"]
+    options: dict[str, Any] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _builds(self) -> SceneFactory:
+        try:
+            self.build()
+        except TypeError as err:
+            raise ValueError(f"options for {self.factory}: {err}") from None
+        return self
+
+    def build(self) -> Scene:
+        from flycore import scene
+
+        return getattr(scene, self.factory)(**self.options)
+
+
+class SceneMotion(_Strict):
+    """The visual scene turning about the world z axis through the origin — a rotating
+    drum around a tethered fly (open-loop optomotor stimulus). Only the eye sees it."""
+
+    yaw_rate: float = Field(0.0, ge=-1e3, le=1e3, description="rad/s, counter-clockwise")
+
+
 class SensorsConfig(_Strict):
     """Which sensory blocks run (their signals are recorded even in open loop)."""
 
@@ -178,6 +209,10 @@ class Scenario(_Strict):
     record: RecordConfig = Field(default_factory=RecordConfig)
     sensors: SensorsConfig = Field(default_factory=SensorsConfig)
     halteres: HaltereParams = Field(default_factory=HaltereParams)
+    vision: VisionParams = Field(default_factory=VisionParams)
+    scene: Scene | SceneFactory | None = Field(
+        None, description="visual environment: a Scene document or a named demo scene")
+    scene_motion: SceneMotion = Field(default_factory=SceneMotion)
     controller: ControllerConfig | None = Field(
         None, description="closed-loop control (None: baseline kinematics, open loop)")
 
@@ -185,7 +220,12 @@ class Scenario(_Strict):
     def _tether(self) -> Scenario:
         if self.tethered and self.body_motion.kind == "free":
             self.body_motion.kind = "fixed"
+        if self.sensors.vision and self.scene is None:
+            raise ValueError("sensors.vision needs a scene")
         return self
+
+    def build_scene(self) -> Scene | None:
+        return self.scene.build() if isinstance(self.scene, SceneFactory) else self.scene
 
     @property
     def body_motion_kind(self) -> str:

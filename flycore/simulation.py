@@ -20,6 +20,7 @@ from pydantic import BaseModel, ValidationError
 from flycore.control import FlightController
 from flycore.halteres import Halteres
 from flycore.kinematics import MODE_NAMES
+from flycore.motion_vision import Vision
 from flycore.plant import Divergence, Plant
 from flycore.recorder import Recorder
 from flycore.rotations import exp_so3, named_rates
@@ -31,11 +32,13 @@ STATE_COLUMNS = [
     "roll_torque", "pitch_torque", "yaw_torque", "wing_phase", "frequency",
 ]
 HALTERE_COLUMNS = ["haltere_roll_rate", "haltere_pitch_rate", "haltere_yaw_rate"]
+VISION_COLUMNS = ["wfi", "stripe_angle"]
 ESTIMATE_NAMES = ["roll_rate", "pitch_rate", "yaw_rate", "forward_velocity",
                   "lateral_velocity", "vertical_velocity", "altitude"]
 SETPOINT_COLUMNS = ["setpoint_pitch_rate", "setpoint_yaw_rate", "setpoint_roll_rate",
                     "setpoint_forward_velocity", "setpoint_lateral_velocity",
-                    "setpoint_vertical_velocity", "setpoint_altitude"]
+                    "setpoint_vertical_velocity", "setpoint_altitude",
+                    "estimate_lateral_position"]
 
 
 @dataclass
@@ -49,7 +52,7 @@ class Task:
 
 # Scenario sections that may change while a simulation runs (the rest shapes the
 # model: changing them needs a new Simulation).
-LIVE_FIELDS = {"controller", "wind"}
+LIVE_FIELDS = {"controller", "wind", "scene_motion"}
 
 
 def steps_for(interval: float, dt: float, name: str) -> int:
@@ -84,6 +87,13 @@ class Simulation:
             self.tasks.append(Task("halteres", steps_for(1 / scenario.halteres.rate, dt,
                                                          "halteres.rate"), self._halteres))
             self.columns += HALTERE_COLUMNS
+        self.vision = None
+        self.visual = {"wfi": math.nan, "stripe_angle": math.nan}
+        if scenario.sensors.vision:
+            self.vision = Vision(scenario.build_scene(), scenario.vision)
+            self.tasks.append(Task("vision", steps_for(1 / scenario.vision.rate, dt,
+                                                       "vision.rate"), self._vision))
+            self.columns += VISION_COLUMNS
         self.controller = controller
         self.estimates: dict[str, float] = {}
         if scenario.controller is not None or controller is not None:
@@ -149,6 +159,17 @@ class Simulation:
         self.halteres.step(self.plant.t, self._body_rates(), self.plant.phase,
                            self.plant.frequency)
 
+    def _vision(self) -> None:
+        q = self.plant.skel.getPositions()
+        r = exp_so3(q[0:3])
+        eye = q[3:6] + r @ self.plant.model.eye
+        spin = self.scenario.scene_motion.yaw_rate * self.plant.t
+        if spin:  # a scene turning by +spin is the fly turned by −spin in a still scene
+            c, s = math.cos(spin), math.sin(spin)
+            undo = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+            eye, r = undo @ eye, undo @ r
+        self.visual = self.vision.step(eye, r)
+
     def perceived(self) -> dict[str, float]:
         """The 'ideal' estimates: the true state low-passed at every physics step
         (`Plant.smoothed`), so the wingbeat ripple neither reaches the derivative terms
@@ -161,7 +182,7 @@ class Simulation:
         return {
             "roll_rate": rates[0], "pitch_rate": rates[1], "yaw_rate": rates[2],
             "forward_velocity": c * vx + s * vy, "lateral_velocity": -s * vx + c * vy,
-            "vertical_velocity": vz, "altitude": smooth[8],
+            "vertical_velocity": vz, "altitude": smooth[8], **self.visual,
         }
 
     def _control(self) -> None:
@@ -206,6 +227,7 @@ class Simulation:
         if self.halteres is not None:
             for name, v in zip(HALTERE_COLUMNS, self.halteres.estimate, strict=True):
                 s[name] = v
+        s.update(self.visual)
         if self.controller is not None:
             for name in ESTIMATE_NAMES:
                 s[f"estimate_{name}"] = self.estimates.get(name, math.nan)
@@ -251,7 +273,10 @@ class Simulation:
         self._restore_blocks(copy.deepcopy(snap["blocks"]))
 
     def _block_states(self) -> dict:
-        out = {"error": self.error, "estimates": dict(self.estimates)}
+        out = {"error": self.error, "estimates": dict(self.estimates),
+               "visual": dict(self.visual)}
+        if self.vision is not None:
+            out["vision"] = self.vision.state_dict()
         if self.halteres is not None:
             out["halteres"] = self.halteres.state_dict()
         if self.controller is not None:
@@ -261,6 +286,9 @@ class Simulation:
     def _restore_blocks(self, states: dict) -> None:
         self.error = states["error"]
         self.estimates = states["estimates"]
+        self.visual = states["visual"]
+        if self.vision is not None:
+            self.vision.load_state_dict(states["vision"])
         if self.halteres is not None:
             self.halteres.load_state_dict(states["halteres"])
         if self.controller is not None:

@@ -80,7 +80,8 @@ def test_altitude_law_is_proportional_derivative():  # Eqs. 35–36
 
 
 def test_tunnel_law_follows_the_wide_field_output_and_switches_past_the_threshold():
-    c = controller(tunnel={"enabled": True, "gain": -2.0, "angle_threshold": 0.3},
+    c = controller(tunnel={"enabled": True, "gain": -2.0, "angle_threshold": 0.3,
+                           "rotation_gain": 0.0},
                    angular_rate={"gain_yaw": 1.0})
     c.step(0.0, ZERO | {"wfi": 0.5, "stripe_angle": 0.1}, 1e-3)  # Eq. 38
     assert c.signals["setpoint_yaw_rate"] == pytest.approx(-1.0)

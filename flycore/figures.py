@@ -1,0 +1,106 @@
+"""`flycore figures`: the paper's Figures 10–13 from the presets, plus the steady body
+angle against the forward-speed set-point (flies in wind tunnels, paper §II.E.3)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from flycore.analysis import settled_mean, wingbeat_average
+from flycore.scenario import load
+from flycore.simulation import Simulation
+
+SPEEDS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6)  # m/s, forward-speed set-points of the sweep
+
+
+def _run(name: str, overrides=(), progress=None):
+    sim = Simulation(load(name, list(overrides)))
+    sim.run()
+    if progress:
+        progress()
+    return sim.recorder.as_dict(), sim.plant.f0
+
+
+def _axes(plt, rows: int, title: str):
+    fig, axes = plt.subplots(rows, 1, figsize=(7, 2.6 * rows), sharex=True, squeeze=False)
+    fig.suptitle(title)
+    return fig, axes[:, 0]
+
+
+def forward_speed_sweep(speeds=SPEEDS, progress=None) -> list[tuple[float, float, float]]:
+    """(set-point, settled forward speed, settled body angle) for each forward step."""
+    out = []
+    for v in speeds:
+        r, _ = _run("forward_step", [f"controller.forward_velocity.setpoint.after={v}"],
+                    progress)
+        out.append((v, settled_mean(r["t"], r["vx"], 0.5),
+                    settled_mean(r["t"], r["pitch"], 0.5)))
+    return out
+
+
+def make_figures(out: str | Path, progress=None) -> list[Path]:
+    """Write the PNGs into `out`; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+
+    def save(fig, name):
+        fig.tight_layout()
+        path = out / name
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        paths.append(path)
+
+    r, f = _run("pitch_rate_sine", progress=progress)
+    fig, (ax,) = _axes(plt, 1, "Fig. 10 — tracking a sinusoidal pitch-rate command")
+    ax.plot(r["t"], r["pitch_rate"], color="0.8", lw=0.6, label="pitch rate")
+    ax.plot(r["t"], wingbeat_average(r["t"], r["pitch_rate"], f), label="wingbeat average")
+    ax.plot(r["t"], r["setpoint_pitch_rate"], "r", label="command")
+    ax.set(xlabel="time (s)", ylabel="pitch rate (rad/s)")
+    ax.legend(loc="upper right")
+    save(fig, "fig10_pitch_rate.png")
+
+    r, f = _run("forward_step", progress=progress)
+    fig, (a, b) = _axes(plt, 2, "Fig. 11 — forward-velocity step")
+    a.plot(r["t"], r["vx"], color="0.8", lw=0.6)
+    a.plot(r["t"], wingbeat_average(r["t"], r["vx"], f), label="forward velocity")
+    a.plot(r["t"], r["setpoint_forward_velocity"], "r", label="set-point")
+    a.set(ylabel="velocity (m/s)")
+    a.legend(loc="lower right")
+    b.plot(r["t"], np.degrees(r["pitch"]))
+    b.set(xlabel="time (s)", ylabel="body pitch angle (°)")
+    save(fig, "fig11_forward_step.png")
+
+    r, f = _run("vertical_velocity_step", progress=progress)
+    fig, (ax,) = _axes(plt, 1, "Fig. 12 — vertical-velocity step")
+    ax.plot(r["t"], r["vz"], color="0.8", lw=0.6)
+    ax.plot(r["t"], wingbeat_average(r["t"], r["vz"], f), label="vertical velocity")
+    ax.plot(r["t"], r["setpoint_vertical_velocity"], "r", label="set-point")
+    ax.set(xlabel="time (s)", ylabel="velocity (m/s)")
+    ax.legend(loc="lower right")
+    save(fig, "fig12_vertical_step.png")
+
+    r, f = _run("tunnel", progress=progress)
+    fig, (a, b) = _axes(plt, 2, "Fig. 13 — visual estimates in the tunnel")
+    a.plot(r["t"], np.degrees(r["stripe_angle"]), label="visual σ")
+    a.plot(r["t"], -np.degrees(r["yaw"]), "r", label="actual σ")
+    a.set(ylabel="σ (°)")
+    a.legend(loc="upper right")
+    b.plot(r["t"], 1e3 * r["estimate_lateral_position"], label="visual p")
+    b.plot(r["t"], 1e3 * r["y"], "r", label="actual p")
+    b.set(xlabel="time (s)", ylabel="lateral position (mm)")
+    b.legend(loc="upper right")
+    save(fig, "fig13_tunnel.png")
+
+    sweep = np.array(forward_speed_sweep(progress=progress))
+    fig, (ax,) = _axes(plt, 1, "Steady body angle against forward speed")
+    ax.plot(sweep[:, 0], np.degrees(sweep[:, 2]), "o-")
+    ax.set(xlabel="forward-speed set-point (m/s)", ylabel="steady body pitch angle (°)")
+    save(fig, "body_angle_vs_speed.png")
+    return paths
