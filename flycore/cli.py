@@ -115,13 +115,13 @@ def cmd_bench(args) -> int:
     results = {"plant": bench_plant()}
     if args.convergence:
         results["convergence"] = convergence()
-    for name, module, fn in (("halteres", "benchmarks.halteres", "bench_halteres"),
-                             ("vision", "benchmarks.vision", "bench_vision")):
-        try:
-            mod = __import__(module, fromlist=[fn])
-        except ImportError:
-            continue
-        results[name] = getattr(mod, fn)()
+    from benchmarks.closed_loop import bench_closed_loop
+    from benchmarks.halteres import bench_halteres
+    from benchmarks.vision import bench_vision
+
+    results["halteres"] = bench_halteres()
+    results["vision"] = bench_vision()
+    results["closed_loop"] = bench_closed_loop()
     if args.json:
         print(json.dumps(results, indent=2, default=float))
     else:

@@ -70,6 +70,10 @@ class Simulation:
     ----------
     scenario : validated Scenario
     window : recorder rows to keep (None keeps everything: headless runs)
+    controller : a user's controller instead of the scenario's: any object with
+        ``step(t, estimates, dt) -> ModeCommands`` (estimates: the dict described in
+        flycore.control); optional ``state_dict()``/``load_state_dict()`` for snapshots
+        and a ``signals`` dict of extra set-points to record
     """
 
     def __init__(self, scenario: Scenario, window: int | None = None,
@@ -279,7 +283,7 @@ class Simulation:
             out["vision"] = self.vision.state_dict()
         if self.halteres is not None:
             out["halteres"] = self.halteres.state_dict()
-        if self.controller is not None:
+        if hasattr(self.controller, "state_dict"):
             out["controller"] = self.controller.state_dict()
         return out
 
@@ -291,5 +295,5 @@ class Simulation:
             self.vision.load_state_dict(states["vision"])
         if self.halteres is not None:
             self.halteres.load_state_dict(states["halteres"])
-        if self.controller is not None:
+        if "controller" in states:
             self.controller.load_state_dict(states["controller"])

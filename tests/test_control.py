@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from flycore.control import ControllerConfig, FlightController
@@ -120,3 +121,26 @@ def test_gains_and_setpoints_change_while_running():
     sim.set("wind.steady", [0.2, 0.0, 0.0])
     sim.advance(0.005)
     assert len(sim.recorder) == n + 10
+
+
+def test_a_user_controller_plugs_in_without_touching_the_core():
+    from flycore.kinematics import ModeCommands
+
+    class HoldPitchRate:
+        """A user's P controller on the haltere pitch-rate estimate alone."""
+
+        def __init__(self):
+            self.seen = []
+
+        def step(self, t, estimates, dt):
+            self.seen.append(estimates["pitch_rate"])
+            return ModeCommands(stroke_mean=0.001 * (0.0 - estimates["pitch_rate"]))
+
+    user = HoldPitchRate()
+    sim = Simulation(load("hover", **{"controller": None, "duration": 0.02}), controller=user)
+    sim.run()
+    assert len(user.seen) == 21  # 1 kHz for 20 ms, plus t = 0
+    np.testing.assert_allclose(sim.recorder["stroke_mean"][1:],
+                               -0.001 * sim.recorder["estimate_pitch_rate"][1:], atol=1e-12)
+    snap = sim.snapshot()
+    sim.restore(snap)

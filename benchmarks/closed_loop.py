@@ -1,0 +1,31 @@
+"""Closed-loop real-time factors: `hover` (halteres running, rate/velocity/altitude
+control) and `tunnel` (vision at 500 Hz in the loop), one core."""
+
+from __future__ import annotations
+
+import time
+
+from flycore.scenario import load
+from flycore.simulation import Simulation
+
+
+def real_time_factor(name: str, seconds: float = 0.5) -> dict:
+    """Simulated seconds per wall second of `seconds` of the preset (after warm-up)."""
+    sim = Simulation(load(name))
+    sim.advance(0.01)  # numba cache load, first frames
+    t0 = time.perf_counter()
+    sim.advance(seconds)
+    wall = time.perf_counter() - t0
+    return {"real_time_factor": seconds / wall, "wall_s": wall, "simulated_s": seconds}
+
+
+def bench_closed_loop(seconds: float = 0.5) -> dict:
+    hover = real_time_factor("hover", seconds)
+    tunnel = real_time_factor("tunnel", seconds)
+    return {"hover_real_time_factor": hover["real_time_factor"],
+            "tunnel_real_time_factor": tunnel["real_time_factor"]}
+
+
+if __name__ == "__main__":
+    for k, v in bench_closed_loop().items():
+        print(f"{k:28s} {v:.3g}")
