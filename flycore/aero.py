@@ -23,7 +23,7 @@ AIR_DENSITY = 1.2  # kg/m³, air at ≈ 20 °C, sea level (fmech default 0.0013 
 class WingAeroParams(BaseModel):
     """Coefficients of the blade-element wing model."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     # 10 elements (fmech wing_num_elem): cycle-mean forces within 0.5 % of 40 elements
     # (convergence study, docs/plant.md).
@@ -43,7 +43,7 @@ class WingAeroParams(BaseModel):
 class BodyAeroParams(BaseModel):
     """Coefficients of the body model (paper Eqs. 6–12)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     k_parallel: float = Field(0.6, ge=0, le=10, description="k_P, paper Eq. 8")
     k_normal: float = Field(1.2, ge=0, le=10, description="k_N, paper Eq. 8")

@@ -30,7 +30,7 @@ Gain = float
 
 
 class _Config(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
 
 
 def _gain(default: float, unit: str, bound: float = 1e4, **kw) -> float:

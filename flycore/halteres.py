@@ -107,7 +107,7 @@ class HaltereParams(BaseModel):
         Coriolis estimator); otherwise the ideal output is the true rates, unfiltered.
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     knob_mass: float = Field(5.89e-9 * (3.0 / 17.0) ** 3, gt=0.0, le=1e-8)
     stalk_length: float = Field(1.2e-3 * 3.0 / 17.0, gt=0.0, le=2e-3)

@@ -56,7 +56,7 @@ VISION_RATE = 500.0  # Hz; see the module docstring
 class VisionParams(BaseModel):
     """Parameters of :class:`Vision` (SI units; sources in the module constants)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     rate: float = Field(VISION_RATE, gt=10.0, le=20_000.0, description="vision rate (Hz)")
     face_size: int = Field(64, ge=4, le=512, description="cubemap face edge (pixels)")

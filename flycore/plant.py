@@ -27,7 +27,6 @@ from flycore import morphology as morph
 from flycore.aero import BladeElements, body_wrench, wing_element_forces
 from flycore.kinematics import Baseline, ModeCommands, deformed_angles, wing_rotation
 from flycore.rotations import (
-    cross3,
     euler_zyx,
     exp_so3,
     log_so3,
@@ -149,24 +148,32 @@ def plant_kernel(
     v_body = dq[3:6]
     wind = wind_velocity(wind_table, t, p_body)
     rho = scal[S_RHO]
-    f_tot = np.zeros(3)
-    m_tot = np.zeros(3)
     if scal[S_BODY_ON]:
         f_tot, m_tot = body_wrench(
             r_body, v_body, wind, rho, scal[S_KP], scal[S_KN], scal[S_AREA], scal[S_LENGTH],
             coef[C_MOMENT_SIN], coef[C_MOMENT_COS],
         )
+    else:
+        f_tot, m_tot = np.zeros(3), np.zeros(3)
     phase_next = clock[0] + (scal[S_F0] + modes[3]) * dt
-    f_wings = np.zeros(3)
+    f_wings = out[6:9]
+    f_wings[:] = 0.0
+    w_wing = np.empty(3)
+    origin = np.empty(3)
+    v_origin = np.empty(3)
     for k in range(hinges.shape[0]):
         j = 6 + 3 * k
         side = hinges[k, 3]
         r_rel = exp_so3(q[j:j + 3])
         r_wing = matmul3(r_body, r_rel)
-        w_wing = w_body + matvec3(r_wing, dq[j:j + 3])
+        w_rel = matvec3(r_wing, dq[j:j + 3])
         arm = matvec3(r_body, hinges[k, 0:3])
-        origin = p_body + arm
-        v_origin = v_body + cross3(w_body, arm)
+        for i in range(3):  # in place: this loop runs for every wing at every step
+            w_wing[i] = w_body[i] + w_rel[i]
+            origin[i] = p_body[i] + arm[i]
+        v_origin[0] = v_body[0] + w_body[1] * arm[2] - w_body[2] * arm[1]
+        v_origin[1] = v_body[1] + w_body[2] * arm[0] - w_body[0] * arm[2]
+        v_origin[2] = v_body[2] + w_body[0] * arm[1] - w_body[1] * arm[0]
         f, m = wing_element_forces(
             r_wing, origin, v_origin, w_wing, wind, side,
             geom[k, 0], geom[k, 1], geom[k, 2], geom[k, 3],
@@ -174,21 +181,26 @@ def plant_kernel(
             scal[S_USE_ROT] != 0, scal[S_USE_ADDED] != 0, prev_speed[k], clock[1],
             forces[k], points[k],
         )
-        f_wings += f
-        f_tot += f
-        m_tot += m + cross3(arm, f)
+        # The wing's wrench moved to the COM: moment m + arm × f.
+        m_tot[0] += m[0] + arm[1] * f[2] - arm[2] * f[1]
+        m_tot[1] += m[1] + arm[2] * f[0] - arm[0] * f[2]
+        m_tot[2] += m[2] + arm[0] * f[1] - arm[1] * f[0]
+        for i in range(3):
+            f_wings[i] += f[i]
+            f_tot[i] += f[i]
         angles, _, tilt = deformed_angles(
             coeffs, scal[S_STROKE_MEAN], scal[S_AMPLITUDE], phase_next, modes, side
         )
         r_des = wing_rotation(
             angles[0], angles[1], angles[2], scal[S_STROKE_PLANE] + tilt, side
         )
-        cmd[j:j + 3] = log_so3(matmul3(r_rel.T, r_des)) / dt
+        step_rotation = log_so3(matmul3(r_rel.T, r_des))
+        for i in range(3):
+            cmd[j + i] = step_rotation[i] / dt
     cmd[0:3] = m_tot
     cmd[3:6] = f_tot
     out[0:3] = f_tot
     out[3:6] = m_tot
-    out[6:9] = f_wings
     a = scal[S_SMOOTH]
     w_local = tmatvec3(r_body, w_body)
     for i in range(3):

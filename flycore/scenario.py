@@ -26,7 +26,7 @@ PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
 
 
 class PlanformConfig(_Strict):

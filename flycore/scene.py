@@ -54,7 +54,7 @@ BLUE: Color = (0.0, 0.0, 1.0)
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 def _finite(v: Vector) -> Vector:

@@ -111,3 +111,18 @@ def test_bounded_recorder_keeps_the_newest_rows():
     t = sim.recorder["t"]
     assert len(t) == 5
     np.testing.assert_allclose(t, [0.003, 0.0035, 0.004, 0.0045, 0.005])
+
+
+def test_non_finite_values_are_rejected_with_the_field_named():
+    with pytest.raises(ScenarioError, match=r"initial\.position\.0"):
+        validate({"initial": {"position": [float("nan"), 0, 0]}})
+    with pytest.raises(ScenarioError, match=r"controller\.angular_rate\.gain_pitch"):
+        validate({"controller": {"angular_rate": {"gain_pitch": float("inf")}}})
+
+
+def test_a_scenario_is_plain_data_that_round_trips():
+    import yaml
+
+    s = load("tunnel")
+    text = yaml.safe_dump(s.model_dump(mode="json"))
+    assert validate(yaml.safe_load(text)) == s
