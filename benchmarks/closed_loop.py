@@ -1,5 +1,6 @@
-"""Closed-loop real-time factors: `hover` (halteres running, rate/velocity/altitude
-control) and `tunnel` (vision at 500 Hz in the loop), one core."""
+"""Closed-loop real-time factors on one core: `hover` (halteres running beside the loop),
+`hover_halteres` (haltere estimates in the loop) and `tunnel` (vision at 500 Hz in the
+loop)."""
 
 from __future__ import annotations
 
@@ -20,10 +21,8 @@ def real_time_factor(name: str, seconds: float = 0.5) -> dict:
 
 
 def bench_closed_loop(seconds: float = 0.5) -> dict:
-    hover = real_time_factor("hover", seconds)
-    tunnel = real_time_factor("tunnel", seconds)
-    return {"hover_real_time_factor": hover["real_time_factor"],
-            "tunnel_real_time_factor": tunnel["real_time_factor"]}
+    return {f"{name}_real_time_factor": real_time_factor(name, seconds)["real_time_factor"]
+            for name in ("hover", "hover_halteres", "tunnel")}
 
 
 if __name__ == "__main__":

@@ -111,3 +111,13 @@ def test_drum_rotation_drives_a_syndirectional_optomotor_torque():
               f"yaw torque {torques[rate]:+.3e} N·m")
         assert np.all(r["x"] == 0.0)  # tethered
     assert torques[2.0] > 0 > torques[-2.0]  # the fly turns with the drum
+
+
+def test_hover_on_haltere_estimates_stays_within_5_mm():
+    """Rates from the Coriolis estimator (Eqs. 17–26) through a 7 ms response."""
+    _, r = run("hover_halteres")
+    dev = np.sqrt(r["x"] ** 2 + r["y"] ** 2 + r["z"] ** 2)
+    bias = np.mean(r["haltere_pitch_rate"][r["t"] > 0.5] - r["pitch_rate"][r["t"] > 0.5])
+    print(f"max distance {dev.max() * 1e3:.2f} mm; haltere pitch-rate bias {bias:+.2f} rad/s")
+    assert dev.max() < 5e-3
+    assert np.degrees(np.abs(r["roll"])).max() < 2

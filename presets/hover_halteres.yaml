@@ -1,0 +1,44 @@
+name: hover_halteres
+description: >
+  Stable hovering with the angular rates sensed by the simulated halteres (Coriolis
+  estimator, Eqs. 17-26) through a fast first-order neural response (tau = 7 ms) instead
+  of the paper's G(s), whose ~4 Hz bandwidth cannot stabilise the fast hovering pitch
+  mode. Forward and lateral velocity and altitude come from the ideal sensors (true state
+  low-passed over 5 ms). The haltere estimator rectifies the wingbeat's body ripple into
+  a constant pitch-rate bias of about +4.4 rad/s, so the pitch-rate law is P only (an
+  integral would ramp on the bias) and the forward-velocity loop carries the integral
+  action (gain_i) that absorbs the residual bias; the roll and yaw estimates are unbiased,
+  so those axes keep PI. Lateral velocity is steered through roll, altitude has a small
+  integral term. Measured: max distance from the start 3.0 mm over 2 s (also 3.0 mm over
+  4 s), |roll| < 0.001 deg, pitch within 6.7 deg of its start (the ideal-sensor hover
+  preset swings by up to 7 deg too).
+duration: 2.0
+initial:
+  body_angle_deg: 45.0  # near the trimmed hovering body angle of the default fly
+halteres:
+  response: first_order
+  response_time_constant: 0.007
+controller:
+  sensing: {rates: halteres, time_constant: 0.005}
+  angular_rate:
+    gain_pitch: 0.0035
+    gain_yaw: -0.012
+    gain_roll: -0.012
+    integral_pitch: 0.0   # the haltere pitch-rate bias would make it drift
+    integral_yaw: -0.3
+    integral_roll: -1.0
+    # Inverse of the measured mode → torque map (docs/conventions.md): yaw commands
+    # give pure yaw torque, roll commands pure roll torque.
+    mixing: [[0.48864, -0.41596], [0.60073, 0.48864]]
+  forward_velocity: {enabled: true, gain_p: -30.0, gain_d: -0.65, gain_i: -300.0, setpoint: 0.0}
+  # Lateral velocity through banking (roll); the paper's choice is axis: yaw.
+  lateral_velocity: {enabled: true, axis: roll, gain_p: -12.0, gain_d: -4.0, gain_i: -2.0,
+                     setpoint: 0.0}
+  altitude:
+    enabled: true
+    setpoint: 0.0
+    gain_frequency_p: 1600
+    gain_frequency_i: 5000
+    gain_frequency_d: 120
+    gain_amplitude_p: 10
+    gain_amplitude_d: 0.75
