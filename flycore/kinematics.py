@@ -197,8 +197,33 @@ def deformed_angles(coeffs, stroke_mean_base, amplitude, phase, modes, side):
 
 
 @njit(cache=True)
+def deformed_angles_into(coeffs, stroke_mean_base, amplitude, phase, modes, side, angles):
+    """The angles of `deformed_angles` written into `angles` (3,); returns the
+    stroke-plane offset (rad). Allocation-free, for the per-step kernel."""
+    m = coeffs.shape[2]
+    x = (phase - np.floor(phase)) * m
+    i = min(int(x), m - 1)
+    u = (x - i) / m
+    for r in range(3):
+        angles[r] = ((coeffs[r, 0, i] * u + coeffs[r, 1, i]) * u + coeffs[r, 2, i]) * u + (
+            coeffs[r, 3, i])
+    scale = (amplitude + modes[4] + side * 0.5 * modes[1]) / amplitude
+    angles[0] = stroke_mean_base + modes[0] + scale * (angles[0] - stroke_mean_base)
+    return side * 0.5 * modes[2]
+
+
+@njit(cache=True)
 def wing_rotation(stroke, deviation, rotation, stroke_plane, side):
-    """Rotation matrix wing → body for angles (rad); side +1 left, −1 right.
+    """Rotation matrix wing → body for angles (rad); side +1 left, −1 right (see
+    `wing_rotation_into`)."""
+    r = np.empty((3, 3))
+    wing_rotation_into(stroke, deviation, rotation, stroke_plane, side, r)
+    return r
+
+
+@njit(cache=True)
+def wing_rotation_into(stroke, deviation, rotation, stroke_plane, side, r):
+    """Rotation matrix wing → body for angles (rad), written into r (3, 3).
 
     R = R_y(β_sp) · R_z(−φ) · R_x(θ) · R_y(α) · R0 for the left wing, with R0 taking the
     wing's x (leading edge) to the stroke-plane normal and y (span) outward
@@ -213,7 +238,6 @@ def wing_rotation(stroke, deviation, rotation, stroke_plane, side):
     c0, c1, c2 = sa * cp - st * ca * sp, -sa * sp - st * ca * cp, ct * ca
     s0, s1, s2 = ct * sp, ct * cp, st
     n0, n1, n2 = c1 * s2 - c2 * s1, c2 * s0 - c0 * s2, c0 * s1 - c1 * s0  # chord × span
-    r = np.empty((3, 3))
     for j, (a, b, c) in enumerate(((c0, c1, c2), (s0, s1, s2), (n0, n1, n2))):
         r[0, j] = cb * a + sb * c  # stroke plane tilted by R_y(β_sp)
         r[1, j] = b
@@ -222,4 +246,3 @@ def wing_rotation(stroke, deviation, rotation, stroke_plane, side):
         for i in range(3):
             r[1, i] = -r[1, i]
             r[i, 1] = -r[i, 1]
-    return r

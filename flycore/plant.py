@@ -25,16 +25,24 @@ from numba import njit
 
 from flycore import morphology as morph
 from flycore.aero import BladeElements, body_wrench, wing_element_forces
-from flycore.kinematics import Baseline, ModeCommands, deformed_angles, wing_rotation
+from flycore.kinematics import (
+    Baseline,
+    ModeCommands,
+    deformed_angles,
+    deformed_angles_into,
+    wing_rotation,
+    wing_rotation_into,
+)
 from flycore.rotations import (
     euler_zyx,
     exp_so3,
+    exp_so3_into,
     log_so3,
-    matmul3,
-    matvec3,
+    log_so3_into,
+    matmul3_into,
+    matvec3_into,
     named_rates,
     rotation_from_euler,
-    tmatvec3,
 )
 from flycore.scenario import Scenario
 from flycore.wind import wind_velocity
@@ -142,7 +150,13 @@ def plant_kernel(
     for i in range(q.shape[0]):
         if not (math.isfinite(q[i]) and math.isfinite(dq[i])):
             return 1
-    r_body = exp_so3(q[0:3])
+    # Scratch for the per-wing 3 × 3 and 3-vector work: one allocation each per step.
+    mats = np.empty((5, 3, 3))
+    r_body, r_rel, r_wing, r_des, r_step = mats[0], mats[1], mats[2], mats[3], mats[4]
+    vecs = np.empty((8, 3))
+    w_rel, arm, w_wing, origin, v_origin, angles, step_rotation, w_local = (
+        vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5], vecs[6], vecs[7])
+    exp_so3_into(q[0:3], r_body)
     p_body = q[3:6]
     w_body = dq[0:3]
     v_body = dq[3:6]
@@ -158,17 +172,14 @@ def plant_kernel(
     phase_next = clock[0] + (scal[S_F0] + modes[3]) * dt
     f_wings = out[6:9]
     f_wings[:] = 0.0
-    w_wing = np.empty(3)
-    origin = np.empty(3)
-    v_origin = np.empty(3)
     for k in range(hinges.shape[0]):
         j = 6 + 3 * k
         side = hinges[k, 3]
-        r_rel = exp_so3(q[j:j + 3])
-        r_wing = matmul3(r_body, r_rel)
-        w_rel = matvec3(r_wing, dq[j:j + 3])
-        arm = matvec3(r_body, hinges[k, 0:3])
-        for i in range(3):  # in place: this loop runs for every wing at every step
+        exp_so3_into(q[j:j + 3], r_rel)
+        matmul3_into(r_body, r_rel, r_wing)
+        matvec3_into(r_wing, dq[j:j + 3], w_rel)
+        matvec3_into(r_body, hinges[k, 0:3], arm)
+        for i in range(3):
             w_wing[i] = w_body[i] + w_rel[i]
             origin[i] = p_body[i] + arm[i]
         v_origin[0] = v_body[0] + w_body[1] * arm[2] - w_body[2] * arm[1]
@@ -188,13 +199,14 @@ def plant_kernel(
         for i in range(3):
             f_wings[i] += f[i]
             f_tot[i] += f[i]
-        angles, _, tilt = deformed_angles(
-            coeffs, scal[S_STROKE_MEAN], scal[S_AMPLITUDE], phase_next, modes, side
+        tilt = deformed_angles_into(
+            coeffs, scal[S_STROKE_MEAN], scal[S_AMPLITUDE], phase_next, modes, side, angles
         )
-        r_des = wing_rotation(
-            angles[0], angles[1], angles[2], scal[S_STROKE_PLANE] + tilt, side
+        wing_rotation_into(
+            angles[0], angles[1], angles[2], scal[S_STROKE_PLANE] + tilt, side, r_des
         )
-        step_rotation = log_so3(matmul3(r_rel.T, r_des))
+        matmul3_into(r_rel.T, r_des, r_step)
+        log_so3_into(r_step, step_rotation)
         for i in range(3):
             cmd[j + i] = step_rotation[i] / dt
     cmd[0:3] = m_tot
@@ -202,7 +214,8 @@ def plant_kernel(
     out[0:3] = f_tot
     out[3:6] = m_tot
     a = scal[S_SMOOTH]
-    w_local = tmatvec3(r_body, w_body)
+    for i in range(3):
+        w_local[i] = r_body[0, i] * w_body[0] + r_body[1, i] * w_body[1] + r_body[2, i] * w_body[2]
     for i in range(3):
         out[9 + i] += a * (w_local[i] - out[9 + i])
         out[12 + i] += a * (v_body[i] - out[12 + i])

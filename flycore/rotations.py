@@ -11,6 +11,14 @@ from numba import njit
 @njit(cache=True)
 def exp_so3(w):
     """Rotation matrix of the rotation vector w (rad) — Rodrigues' formula."""
+    r = np.empty((3, 3))
+    exp_so3_into(w, r)
+    return r
+
+
+@njit(cache=True)
+def exp_so3_into(w, r):
+    """`exp_so3` writing into r (3, 3): the per-step kernels allocate nothing."""
     theta2 = w[0] ** 2 + w[1] ** 2 + w[2] ** 2
     if theta2 < 1e-16:
         a, b = 1.0, 0.5
@@ -19,7 +27,6 @@ def exp_so3(w):
         a = math.sin(theta) / theta
         b = (1.0 - math.cos(theta)) / theta2
     x, y, z = w[0], w[1], w[2]
-    r = np.empty((3, 3))
     r[0, 0] = 1.0 - b * (y * y + z * z)
     r[1, 1] = 1.0 - b * (x * x + z * z)
     r[2, 2] = 1.0 - b * (x * x + y * y)
@@ -29,17 +36,29 @@ def exp_so3(w):
     r[2, 0] = b * x * z - a * y
     r[1, 2] = b * y * z - a * x
     r[2, 1] = b * y * z + a * x
-    return r
 
 
 @njit(cache=True)
 def matmul3(a, b):
     """a @ b for 3 × 3 matrices (numba's @ calls BLAS, far slower at this size)."""
     c = np.empty((3, 3))
+    matmul3_into(a, b, c)
+    return c
+
+
+@njit(cache=True)
+def matmul3_into(a, b, c):
+    """c = a @ b for 3 × 3 matrices; c must not alias a or b."""
     for i in range(3):
         for j in range(3):
             c[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
-    return c
+
+
+@njit(cache=True)
+def matvec3_into(a, v, out):
+    """out = a @ v for a 3 × 3 matrix."""
+    for i in range(3):
+        out[i] = a[i, 0] * v[0] + a[i, 1] * v[1] + a[i, 2] * v[2]
 
 
 @njit(cache=True)
@@ -72,21 +91,35 @@ def cross3(a, b):
 @njit(cache=True)
 def log_so3(r):
     """Rotation vector (rad) of a rotation matrix; robust up to and near π."""
+    out = np.empty(3)
+    log_so3_into(r, out)
+    return out
+
+
+@njit(cache=True)
+def log_so3_into(r, out):
+    """`log_so3` writing into out (3,)."""
     c = min(1.0, max(-1.0, 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)))
     theta = math.acos(c)
-    v = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    if theta < 1e-6:
-        return 0.5 * v
+    v0, v1, v2 = r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]
     if theta < math.pi - 1e-4:
-        return theta / (2.0 * math.sin(theta)) * v
+        k = 0.5 if theta < 1e-6 else theta / (2.0 * math.sin(theta))
+        out[0], out[1], out[2] = k * v0, k * v1, k * v2
+        return
     # Near π: the axis from the symmetric part, sign from the antisymmetric part.
-    axis = np.zeros(3)
-    i = np.argmax(np.array([r[0, 0], r[1, 1], r[2, 2]]))
-    col = (r[:, i] + np.eye(3)[:, i]) / math.sqrt(max(2.0 * (1.0 + r[i, i]), 1e-300))
-    axis[:] = col
-    if axis @ v < 0:
-        axis = -axis
-    return theta * axis
+    i = 0
+    if r[1, 1] > r[i, i]:
+        i = 1
+    if r[2, 2] > r[i, i]:
+        i = 2
+    norm = math.sqrt(max(2.0 * (1.0 + r[i, i]), 1e-300))
+    for j in range(3):
+        out[j] = (r[j, i] + (1.0 if j == i else 0.0)) / norm
+    if out[0] * v0 + out[1] * v1 + out[2] * v2 < 0:
+        for j in range(3):
+            out[j] = -out[j]
+    for j in range(3):
+        out[j] *= theta
 
 
 def euler_zyx(r: np.ndarray) -> tuple[float, float, float]:
