@@ -137,8 +137,9 @@ class Sensing(_Config):
     rates: Literal["halteres", "ideal"] = "halteres"
     velocity: Literal["ideal"] = "ideal"
     altitude: Literal["ideal"] = "ideal"
-    # Perceived (ideal) translational quantities are low-passed with this time constant
-    # so the wingbeat's ripple does not enter the derivative terms.
+    # Perceived (ideal) quantities are the true state low-passed with this time constant
+    # at every physics step (Plant.smoothed), so the wingbeat ripple neither enters the
+    # derivative terms nor aliases into the control samples.
     time_constant: float = Field(0.01, gt=0, le=1.0, description="s")
 
 

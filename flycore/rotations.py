@@ -64,28 +64,17 @@ def matvec3_into(a, v, out):
 @njit(cache=True)
 def matvec3(a, v):
     """a @ v for a 3 × 3 matrix."""
-    return np.array([
-        a[0, 0] * v[0] + a[0, 1] * v[1] + a[0, 2] * v[2],
-        a[1, 0] * v[0] + a[1, 1] * v[1] + a[1, 2] * v[2],
-        a[2, 0] * v[0] + a[2, 1] * v[1] + a[2, 2] * v[2],
-    ])
+    out = np.empty(3)
+    matvec3_into(a, v, out)
+    return out
 
 
 @njit(cache=True)
 def tmatvec3(a, v):
     """a.T @ v for a 3 × 3 matrix."""
-    return np.array([
-        a[0, 0] * v[0] + a[1, 0] * v[1] + a[2, 0] * v[2],
-        a[0, 1] * v[0] + a[1, 1] * v[1] + a[2, 1] * v[2],
-        a[0, 2] * v[0] + a[1, 2] * v[1] + a[2, 2] * v[2],
-    ])
-
-
-@njit(cache=True)
-def cross3(a, b):
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+    out = np.empty(3)
+    matvec3_into(a.T, v, out)
+    return out
 
 
 @njit(cache=True)
