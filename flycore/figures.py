@@ -103,4 +103,52 @@ def make_figures(out: str | Path, progress=None) -> list[Path]:
     ax.plot(sweep[:, 0], np.degrees(sweep[:, 2]), "o-")
     ax.set(xlabel="forward-speed set-point (m/s)", ylabel="steady body pitch angle (°)")
     save(fig, "body_angle_vs_speed.png")
+    paths.append(conventions_figure(out))
     return paths
+
+
+def conventions_figure(out: str | Path, phase: float = 0.25) -> Path:
+    """The fly's meshes in its body frame (FLU) at a wingbeat phase, with the axes and
+    the named rotations of docs/conventions.md."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from flycore.plant import Plant
+    from flycore.scenario import Scenario
+
+    plant = Plant(Scenario(initial={"body_angle_deg": 0.0, "wing_phase": phase}))
+    model = plant.model
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    mm = 1e3
+    body = model.body_mesh
+    ax.plot_trisurf(*(body.vertices.T * mm), triangles=body.faces, color="0.75", alpha=0.6,
+                    linewidth=0)
+    for wing, rot in zip(model.wings, plant.desired_wing_rotations(), strict=True):
+        v = wing.mesh.vertices @ rot.T + wing.hinge
+        ax.plot_trisurf(*(v.T * mm), triangles=wing.mesh.faces, color="tab:blue", alpha=0.35,
+                        linewidth=0)
+    for axis, name, colour in ((0, "x: roll, to the head", "tab:red"),
+                               (1, "y: pitch, to the left", "tab:green"),
+                               (2, "z: yaw, dorsal", "tab:purple")):
+        tip = np.zeros(3)
+        tip[axis] = 2.0
+        ax.quiver(0, 0, 0, *tip, color=colour, arrow_length_ratio=0.1, linewidth=2)
+        ax.text(*(tip * 1.1), name, color=colour)
+    ax.set(xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)",
+           title="Body frame (FLU), origin at the body's COM\n"
+                 "roll_rate = ω_x (right wing down), pitch_rate = −ω_y (nose up), "
+                 "yaw_rate = ω_z (nose left)")
+    ax.title.set_fontsize(9)
+    ax.set_box_aspect((3, 6, 2.5))  # equal scales on the three axes
+    ax.set_xlim(-1.5, 1.5)
+    ax.set_ylim(-3, 3)
+    ax.set_zlim(-1, 1.5)
+    ax.view_init(elev=30, azim=-130)
+    path = Path(out) / "fly_frames.png"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
