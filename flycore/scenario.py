@@ -227,10 +227,6 @@ class Scenario(_Strict):
     def build_scene(self) -> Scene | None:
         return self.scene.build() if isinstance(self.scene, SceneFactory) else self.scene
 
-    @property
-    def body_motion_kind(self) -> str:
-        return self.body_motion.kind
-
 
 class ScenarioError(ValueError):
     """A scenario that does not validate; the message names each bad field."""

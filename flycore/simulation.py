@@ -221,7 +221,8 @@ class Simulation:
             raise ScenarioError(f"{path}: {msg} (got {value!r})") from None
         if parents and parents[0] == "wind":
             self.plant.wind_table = self.scenario.wind.compile()
-        if self.controller is not None and hasattr(self.controller, "rebind"):
+        if isinstance(self.controller, FlightController) and self.scenario.controller:
+            self.controller.config = self.scenario.controller  # a section may be replaced
             self.controller.rebind()
 
     # --- recording ---------------------------------------------------------------
