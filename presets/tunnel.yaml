@@ -2,7 +2,9 @@ name: tunnel
 description: "Visually guided flight up a 50 mm wide tunnel with checkered walls and a blue\
   \ overhead stripe (paper Fig. 13): the wide-field neuron steers through the yaw-rate set-point\
   \ (Eqs. 37\u201338), the stripe detector gives \u03C3; lateral velocity through banking\
-  \ keeps the turns coordinated. Forward speed, altitude and rates from ideal sensors."
+  \ keeps the turns coordinated. Forward speed, altitude and rates from ideal sensors. The\
+  \ halteres are off: this preset's rates are ideal, and the haltere block (10 kHz) would\
+  \ cost a quarter of the run time (real-time factor 1.04 with it, 1.41 without)."
 duration: 1.5
 initial:
   position:
@@ -17,6 +19,7 @@ initial:
   heading_deg: 0.0
 sensors:
   vision: true
+  halteres: false
 scene:
   factory: tunnel
   options:
