@@ -119,7 +119,8 @@ OUT_WING_FORCE = slice(6, 9)  # wings only (N, world)
 # [body angular velocity (rad/s, body frame FLU), COM velocity (m/s, world),
 #  COM position (m, world)].
 OUT_SMOOTH = slice(9, 18)
-OUT_SIZE = 18
+OUT_OMEGA = slice(18, 21)  # body angular velocity (rad/s, body frame FLU) at the step
+OUT_SIZE = 21
 
 
 # Layout of the packed scalar parameters `scal` and coefficient rows `coef` of
@@ -216,6 +217,7 @@ def plant_kernel(
     a = scal[S_SMOOTH]
     for i in range(3):
         w_local[i] = r_body[0, i] * w_body[0] + r_body[1, i] * w_body[1] + r_body[2, i] * w_body[2]
+        out[18 + i] = w_local[i]
     for i in range(3):
         out[9 + i] += a * (w_local[i] - out[9 + i])
         out[12 + i] += a * (v_body[i] - out[12 + i])
@@ -350,6 +352,7 @@ class Plant:
         self.skel.setPositions(q)
         self.skel.setVelocities(dq)
         self.out[OUT_SMOOTH] = np.r_[self.r0.T @ dq[0:3], dq[3:6], q[3:6]]
+        self.out[OUT_OMEGA] = self.r0.T @ dq[0:3]
 
     def _desired_rotation(self, phase: float, k: int) -> np.ndarray:
         b = self.baseline

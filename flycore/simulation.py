@@ -21,7 +21,7 @@ from flycore.control import FlightController
 from flycore.halteres import Halteres
 from flycore.kinematics import MODE_NAMES
 from flycore.motion_vision import Vision
-from flycore.plant import Divergence, Plant
+from flycore.plant import OUT_OMEGA, Divergence, Plant
 from flycore.recorder import Recorder
 from flycore.rotations import exp_so3, named_rates
 from flycore.scenario import Scenario, ScenarioError
@@ -154,13 +154,10 @@ class Simulation:
         return self.recorder
 
     # --- blocks ----------------------------------------------------------------
-    def _body_rates(self) -> np.ndarray:
-        """True body angular velocity (rad/s, body frame FLU)."""
-        q = self.plant.skel.getPositions()
-        return exp_so3(q[0:3]).T @ self.plant.skel.getVelocities()[0:3]
-
     def _halteres(self) -> None:
-        self.halteres.step(self.plant.t, self._body_rates(), self.plant.phase,
+        # The body-frame angular velocity the plant kernel used in its last step (one
+        # physics step, 25 µs, behind t — against a 4 ms estimator window).
+        self.halteres.step(self.plant.t, self.plant.out[OUT_OMEGA], self.plant.phase,
                            self.plant.frequency)
 
     def _vision(self) -> None:

@@ -121,3 +121,14 @@ def test_hover_on_haltere_estimates_stays_within_5_mm():
     print(f"max distance {dev.max() * 1e3:.2f} mm; haltere pitch-rate bias {bias:+.2f} rad/s")
     assert dev.max() < 5e-3
     assert np.degrees(np.abs(r["roll"])).max() < 2
+
+
+def test_snapshot_restore_with_vision_and_control_repeats_bit_for_bit():
+    sim = Simulation(load("tunnel", duration=0.1))
+    sim.advance(0.02)
+    snap = sim.snapshot()
+    sim.advance(0.02)
+    first = sim.recorder.array()
+    sim.restore(snap)
+    sim.advance(0.02)
+    np.testing.assert_array_equal(sim.recorder.array(), first)
