@@ -1,9 +1,9 @@
 """The wiring of Figure 1: the one place where blocks meet.
 
 A `Simulation` owns the plant and the blocks around it and runs them at their own
-rates: physics every step, the recorder (and, in later layers, sensors and control)
-every k steps. It advances in chunks on command, and can be snapshotted and
-restored, so a server can run it interactively and a sweep can run it headless.
+rates: physics every step; halteres, vision, control and the recorder every k steps.
+It advances in chunks on command, and can be snapshotted and restored, so a server can
+run it interactively and a sweep can run it headless.
 """
 
 from __future__ import annotations
@@ -59,7 +59,8 @@ def steps_for(interval: float, dt: float, name: str) -> int:
     """Whole physics steps in `interval` seconds (≥ 1)."""
     k = max(1, round(interval / dt))
     if abs(k * dt - interval) > 1e-9 + 1e-6 * interval:
-        raise ValueError(f"{name}: interval {interval} s is not a multiple of dt = {dt} s")
+        raise ScenarioError(f"{name}: its interval {interval} s is not a multiple of "
+                            f"dt = {dt} s")
     return k
 
 
