@@ -126,3 +126,42 @@ def test_a_scenario_is_plain_data_that_round_trips():
     s = load("tunnel")
     text = yaml.safe_dump(s.model_dump(mode="json"))
     assert validate(yaml.safe_load(text)) == s
+
+
+def test_a_diverged_simulation_keeps_its_record_and_can_be_restored():
+    from flycore.plant import Divergence
+
+    sim = Simulation(load("hover", duration=0.05))
+    sim.advance(0.005)
+    snap = sim.snapshot()
+    rows = len(sim.recorder)
+    dq = sim.plant.skel.getVelocities()
+    dq[0] = float("inf")
+    sim.plant.skel.setVelocities(dq)
+    with pytest.raises(Divergence, match="diverged"):
+        sim.advance(0.005)
+    assert sim.error and len(sim.recorder) == rows  # the record up to the failure stays
+    with pytest.raises(Divergence):
+        sim.advance(0.001)  # stays stopped, with the same clear message
+    sim.restore(snap)
+    assert sim.error is None
+    sim.advance(0.005)
+    assert len(sim.recorder) == rows + 10
+
+
+def test_cli_run_reports_divergence_and_still_writes_the_record(tmp_path, monkeypatch):
+    from flycore import simulation
+
+    original = simulation.Simulation.advance
+
+    def poisoned(self, duration, progress=None):
+        original(self, 0.002)
+        dq = self.plant.skel.getVelocities()
+        dq[3] = float("nan")
+        self.plant.skel.setVelocities(dq)
+        original(self, duration)
+
+    monkeypatch.setattr(simulation.Simulation, "advance", poisoned)
+    out = tmp_path / "run.csv"
+    assert cli.main(["run", "hover", "--duration", "0.01", "--out", str(out)]) == 3
+    assert len(out.read_text().splitlines()) == 1 + 5  # header + rows to 2 ms
