@@ -146,3 +146,23 @@ def test_prescribed_motion_imposes_the_body_rates_and_velocity():
     r = plant.body_rotation()
     expected = exp_so3(np.array([0.0, -0.5, -3.0]) * plant.t)
     np.testing.assert_allclose(r, expected, atol=1e-9)
+
+
+def test_rotational_and_added_mass_terms_each_add_lift_to_the_translational_force():
+    """With the digitised Drosophila wingbeat the wing rotates ahead of stroke reversal,
+    so the rotational term (Eq. 3) adds lift (Dickinson, Lehmann & Sane 1999)."""
+    def lift(rotational, added_mass):
+        s = Scenario(tethered=True,
+                     aero={"wing": {"rotational": rotational, "added_mass": added_mass}})
+        plant = Plant(s)
+        return cycle_mean(plant)["force_z"] / (plant.model.total_mass * 9.81)
+
+    translational = lift(False, False)
+    with_rotation, with_added = lift(True, False), lift(False, True)
+    print(f"lift/weight: translational {translational:.3f}, + rotational "
+          f"{with_rotation:.3f}, + added mass {with_added:.3f}")
+    # A hand calculation with the same wingbeat at 200 Hz gives ≈ 0.84 × weight for the
+    # translational term alone (reference ballpark, different meshes).
+    assert 0.7 < translational < 0.95
+    assert with_rotation > translational + 0.03
+    assert with_added > translational + 0.03
