@@ -302,6 +302,46 @@ def _fit_window(
             est[0] = sol[0]
 
 
+@njit(cache=True)
+def _sample(buf, k, n_len, stride, col, t, window, order, st, ct, guard, lstsq_pitch,
+            eq22_ref, fit, raw_p, x, ad, bd, cd, dd, filtered, raw_out, est_out):
+    """One block sample after the forces: store ``col`` in the ring, fit the lagged
+    window (Eqs. 22–26), then the response filter (Eq. 27). One compiled call instead of
+    a dozen small numpy operations (≈ 8 → 3 µs per sample at 10 kHz).
+
+    eq22_ref > 0 selects the pointwise Eq. 22 for pitch, held while |ψ̇ cos ψ| < eq22_ref.
+    """
+    for r in range(5):
+        buf[r, k] = col[r]
+        buf[r, k + n_len] = col[r]
+    if fit:
+        w = buf[:, k + 1: k + n_len + 1: stride]  # N+1 lagged samples, Eq. 24
+        _fit_window(w, t, window, order, st, ct, guard, lstsq_pitch, raw_p)
+        if eq22_ref > 0.0 and abs(col[1]) >= eq22_ref:
+            # Eq. 22 pointwise at t0: ω_x = −(F_L + F_R) / (4 m d ψ̇ cosθ cosψ).
+            raw_p[0] = -col[3] / (ct * col[1])
+    raw_out[0], raw_out[1], raw_out[2] = raw_p[2], -raw_p[0], raw_p[1]  # → roll, pitch, yaw
+    if not filtered:
+        for a in range(3):
+            est_out[a] = raw_out[a]
+        return
+    # x ← A x + B u; y = C x + D u (u held over the last sample), per axis.
+    n = x.shape[0]
+    new = np.empty((n, 3))
+    for i in range(n):
+        for a in range(3):
+            acc = bd[i, 0] * raw_out[a]
+            for j in range(n):
+                acc += ad[i, j] * x[j, a]
+            new[i, a] = acc
+    for a in range(3):
+        acc = dd * raw_out[a]
+        for i in range(n):
+            x[i, a] = new[i, a]
+            acc += cd[i] * new[i, a]
+        est_out[a] = acc
+
+
 # ---------------------------------------------------------------- block
 
 
@@ -350,26 +390,11 @@ class Halteres:
         self._x = np.zeros((self._Ad.shape[0], 3))  # filter state per axis (roll, pitch, yaw)
         self._f = 0.0  # last wing frequency (Hz), for the Eq. 22 guard
         self._raw_p = np.zeros(3)  # last raw estimate, paper frame (ω_x, ω_y, ω_z)
+        self._col = np.zeros(5)  # this sample's column of the ring buffer
         self.raw_estimate = np.zeros(3)
         self.estimate = np.zeros(3)
         self.F_L = self.F_R = 0.0
         self.psi = self.psi_dot = 0.0
-
-    # ---------------------------------------------------------------- estimators
-
-    def _estimate(self, t: float) -> None:
-        p = self.params
-        k = self._head
-        w = self._buf[:, k + 1 : k + self._len + 1 : self._s]  # N+1 lagged samples, Eq. 24
-        lstsq_pitch = p.pitch_method == "lstsq"
-        _fit_window(
-            w, t, p.window, p.order, self._st, self._ct, p.fit_guard, lstsq_pitch, self._raw_p
-        )
-        if not lstsq_pitch:
-            # Eq. 22 pointwise at t0: ω_x = −(F_L + F_R) / (4 m d ψ̇ cosθ cosψ).
-            ref = 2.0 * math.pi * self._f * p.amplitude  # peak |ψ̇ cos ψ|
-            if ref > 0.0 and abs(w[1, -1]) >= p.eq22_guard * ref:
-                self._raw_p[0] = -w[3, -1] / (self._ct * w[1, -1])
 
     # ---------------------------------------------------------------- step
 
@@ -411,28 +436,18 @@ class Halteres:
         self.psi, self.psi_dot = psi, psi_dot
 
         self._head = k = (self._head + 1) % self._len
-        col = (
-            t,
-            psi_dot * cp,
-            psi_dot * sp,
-            (self.F_L + self.F_R) / self._md4,
-            (self.F_L - self.F_R) / self._md4,
-        )
-        self._buf[:, k] = col
-        self._buf[:, k + self._len] = col
-
+        col = self._col
+        col[0], col[1], col[2] = t, psi_dot * cp, psi_dot * sp
+        col[3] = (self.F_L + self.F_R) / self._md4
+        col[4] = (self.F_L - self.F_R) / self._md4
         if p.ideal:
             self._raw_p[:] = (ox, oy, oz)
-        else:
-            self._estimate(t)
-        rp = self._raw_p
-        self.raw_estimate = np.array([rp[2], -rp[0], rp[1]])  # paper → (roll, pitch, yaw)
-        if p.ideal and not p.ideal_filter:
-            self.estimate = self.raw_estimate.copy()
-            return self.estimate.copy()
-        # Filter (Eq. 27): x ← A x + B u; y = C x + D u (u held over the last sample).
-        self._x = self._Ad @ self._x + self._Bd * self.raw_estimate
-        self.estimate = self._Cd @ self._x + self._Dd * self.raw_estimate
+        lstsq = p.pitch_method == "lstsq"
+        eq22_ref = 0.0 if lstsq else p.eq22_guard * 2.0 * math.pi * wing_frequency * p.amplitude
+        _sample(self._buf, k, self._len, self._s, col, t, p.window, p.order, st, ct,
+                p.fit_guard, lstsq, eq22_ref, not p.ideal, self._raw_p, self._x, self._Ad,
+                self._Bd, self._Cd, self._Dd, not p.ideal or p.ideal_filter,
+                self.raw_estimate, self.estimate)
         return self.estimate.copy()
 
     # ---------------------------------------------------------------- snapshots
