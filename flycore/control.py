@@ -12,8 +12,8 @@ forward a fly pitches nose-down, so `forward_velocity` gains are negative.
 
 Estimates come in a dict (`roll_rate, pitch_rate, yaw_rate` in rad/s;
 `forward_velocity, lateral_velocity, vertical_velocity` in m/s; `altitude` in m;
-`wfi`; `stripe_angle` in rad) built by the simulation from the sensors chosen in the
-scenario; a controller never reads the plant.
+`wfi`; `stripe_angle` in rad; `forward_flow`) built by the simulation from the sensors
+chosen in the scenario; a controller never reads the plant.
 """
 
 from __future__ import annotations
@@ -135,7 +135,12 @@ class Sensing(_Config):
     """Where each controller's estimate comes from."""
 
     rates: Literal["halteres", "ideal"] = "halteres"
-    velocity: Literal["ideal"] = "ideal"
+    # The paper leaves the source of the perceived velocities open. `visual`: the forward
+    # velocity is the translation neuron's `forward_flow` over `forward_flow_gain`
+    # (measured by flycore.calibration.forward_flow_gain in the scene); lateral stays ideal.
+    velocity: Literal["ideal", "visual"] = "ideal"
+    forward_flow_gain: float = Field(1.0, gt=0, le=1e9, allow_inf_nan=False,
+                                     description="forward_flow per m/s (velocity: visual)")
     altitude: Literal["ideal"] = "ideal"
     # Perceived (ideal) quantities are the true state low-passed with this time constant
     # at every physics step (Plant.smoothed), so the wingbeat ripple neither enters the

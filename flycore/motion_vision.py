@@ -11,7 +11,9 @@ Pipeline per vision sample (rate ``VisionParams.rate``), in :class:`Vision`:
 5. the wide-field neuron: the mean of the 500 EMDs most sensitive to horizontal motion,
    signed so that it follows the paper's Eq. 37 (see :class:`WideFieldNeuron`);
 6. the stripe detector: the angle σ between heading and a blue overhead stripe
-   (see :class:`StripeDetector`).
+   (see :class:`StripeDetector`);
+7. the translation neuron: the same EMDs with the right hemisphere sign-flipped, > 0 for
+   forward translation (see :class:`TranslationNeuron`).
 
 Sign conventions (body frame FLU, ``docs/conventions.md``; yaw_rate = ω_z > 0 turns left):
 
@@ -273,6 +275,32 @@ def yaw_sensitivity(axes: np.ndarray, edges: np.ndarray) -> np.ndarray:
     return np.sum((b - a) * e_az, axis=1) * horiz
 
 
+def _pair_directions(axes: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Unit mid-direction (E, 3) of each EMD pair, head frame."""
+    mid = axes[edges[:, 0]] + axes[edges[:, 1]]
+    return mid / np.linalg.norm(mid, axis=1, keepdims=True)
+
+
+def select_yaw_sensitive(sensitivity: np.ndarray, mid: np.ndarray, n: int) -> np.ndarray:
+    """Indices (sorted) of the ≤ ``n`` EMDs most sensitive to yaw, in whole symmetry groups.
+
+    Ranked by |sensitivity|, ties broken towards the equator (smaller |elevation|) and then
+    the front (smaller |azimuth|); see :class:`WideFieldNeuron`.
+    """
+    # Rounded so that symmetric partners (equal to ~1e-16) tie exactly.
+    mag = np.round(np.abs(sensitivity), 9)
+    el = np.round(np.abs(np.arcsin(np.clip(mid[:, 2], -1.0, 1.0))), 9)
+    az = np.round(np.abs(np.arctan2(mid[:, 1], mid[:, 0])), 9)
+    order = np.lexsort((az, el, -mag))
+    key = np.stack([mag, el, az], axis=1)[order]
+    new_group = np.ones(len(order), dtype=bool)
+    new_group[1:] = np.any(key[1:] != key[:-1], axis=1)
+    group_end = np.append(np.flatnonzero(new_group)[1:], len(order))  # exclusive ends
+    fits = group_end[group_end <= n]
+    count = int(fits[-1]) if fits.size else 0
+    return np.sort(order[:count])
+
+
 class WideFieldNeuron:
     """One lobula-plate-like wide-field cell: the mean of the EMDs most sensitive to yaw.
 
@@ -289,31 +317,24 @@ class WideFieldNeuron:
     Attributes
     ----------
     selected : (n_selected,) int indices into the EMD array
-    signs : (n_selected,) ±1
+    signs : (n_selected,) ±1 (0 for a pair :meth:`_signs` leaves out)
     weights : (E,) float32, ``signs / n_selected`` on the selected EMDs, 0 elsewhere
     """
 
     def __init__(self, axes: np.ndarray, edges: np.ndarray, n: int = N_WIDE_FIELD) -> None:
         s = yaw_sensitivity(axes, edges)
-        mid = axes[edges[:, 0]] + axes[edges[:, 1]]
-        mid /= np.linalg.norm(mid, axis=1, keepdims=True)
-        # Rounded so that symmetric partners (equal to ~1e-16) tie exactly.
-        mag = np.round(np.abs(s), 9)
-        el = np.round(np.abs(np.arcsin(np.clip(mid[:, 2], -1.0, 1.0))), 9)
-        az = np.round(np.abs(np.arctan2(mid[:, 1], mid[:, 0])), 9)
-        order = np.lexsort((az, el, -mag))
-        key = np.stack([mag, el, az], axis=1)[order]
-        new_group = np.ones(len(order), dtype=bool)
-        new_group[1:] = np.any(key[1:] != key[:-1], axis=1)
-        group_end = np.append(np.flatnonzero(new_group)[1:], len(order))  # exclusive ends
-        fits = group_end[group_end <= n]
-        count = int(fits[-1]) if fits.size else 0
-        self.selected = np.sort(order[:count])
-        self.signs = np.sign(s[self.selected])
+        mid = _pair_directions(axes, edges)
+        self.selected = select_yaw_sensitive(s, mid, n)
         self.sensitivity = s
+        self.signs = self._signs(s[self.selected], mid[self.selected])
         self.weights = np.zeros(len(edges), dtype=np.float32)
-        if count:
-            self.weights[self.selected] = self.signs / count
+        if self.selected.size:
+            self.weights[self.selected] = self.signs / self.selected.size
+
+    @staticmethod
+    def _signs(sensitivity: np.ndarray, mid: np.ndarray) -> np.ndarray:
+        """Sign of each selected EMD: counter-clockwise image motion positive."""
+        return np.sign(sensitivity)
 
     @property
     def n_selected(self) -> int:
@@ -323,6 +344,27 @@ class WideFieldNeuron:
     def __call__(self, emd: np.ndarray) -> float:
         """The neuron's output from all EMD outputs (E,)."""
         return float(self.weights @ emd)
+
+
+class TranslationNeuron(WideFieldNeuron):
+    """A wide-field cell tuned to forward translation: ``forward_flow``.
+
+    The same EMDs as :class:`WideFieldNeuron`, but those on the fly's right (pair
+    mid-direction y < 0, head frame) sign-flipped, so front-to-back image motion counts
+    positive on both sides — the flow field of forward translation — while a yaw rotation
+    (the same sense of motion on both sides) cancels between the hemispheres. Like the
+    translation-selective (front-to-back on both eyes) responses found in fly lobula-plate
+    and descending neurons (Krapp & Hengstenberg 1996, Nature 384:463). Pairs on the
+    mid-sagittal plane (y = 0: straight ahead or behind, where translational flow is
+    expansion, not horizontal motion) get weight 0; the mean is still over ``n_selected``.
+    The output grows with forward speed only below the EMD's temporal-frequency optimum
+    (docs/sensors.md).
+    """
+
+    @staticmethod
+    def _signs(sensitivity: np.ndarray, mid: np.ndarray) -> np.ndarray:
+        # Left (y > 0): front-to-back is counter-clockwise, as in the yaw cell; right: flip.
+        return np.sign(sensitivity) * np.sign(np.round(mid[:, 1], 9))
 
 
 # --------------------------------------------------------------------------- stripe detector
@@ -445,6 +487,7 @@ class Vision:
         self.photoreceptors = Photoreceptors(n, p.rate, p.t_p, p.sigma)
         self.emds = EMDArray(self.eye.edges, p.rate, p.tau)
         self.wide_field = WideFieldNeuron(self.eye.axes, self.eye.edges, p.n_wide_field)
+        self.translation = TranslationNeuron(self.eye.axes, self.eye.edges, p.n_wide_field)
         self.stripe = StripeDetector(self.eye.axes, p.stripe_threshold, p.stripe_min_elevation)
         self._pixels = np.empty((3, self.renderer.n_pixels), dtype=np.float32)
         self._rgb = np.zeros((n, 3), dtype=np.float32)
@@ -483,7 +526,9 @@ class Vision:
         -------
         dict
             ``wfi``: the wide-field neuron (arbitrary units, luminance² scale; sign as in
-            the module docstring); ``stripe_angle``: σ (rad), NaN if no stripe is seen.
+            the module docstring); ``stripe_angle``: σ (rad), NaN if no stripe is seen;
+            ``forward_flow``: the translation neuron (same units, > 0 for forward
+            translation; :class:`TranslationNeuron`).
         """
         R = np.asarray(R_world_from_head, dtype=np.float64)
         self.renderer.render_into(position, R, self._pixels)
@@ -493,7 +538,8 @@ class Vision:
         self._emd = self.emds.step(v)
         wfi = self.wide_field(self._emd)
         up = R[2] if self.params.stripe_uses_attitude else None  # world z in the head frame
-        return {"wfi": wfi, "stripe_angle": self.stripe.step(self._rgb, up)}
+        return {"wfi": wfi, "stripe_angle": self.stripe.step(self._rgb, up),
+                "forward_flow": self.translation(self._emd)}
 
     @property
     def ommatidia(self) -> np.ndarray:

@@ -32,7 +32,7 @@ STATE_COLUMNS = [
     "roll_torque", "pitch_torque", "yaw_torque", "wing_phase", "frequency",
 ]
 HALTERE_COLUMNS = ["haltere_roll_rate", "haltere_pitch_rate", "haltere_yaw_rate"]
-VISION_COLUMNS = ["wfi", "stripe_angle"]
+VISION_COLUMNS = ["wfi", "stripe_angle", "forward_flow"]
 ESTIMATE_NAMES = ["roll_rate", "pitch_rate", "yaw_rate", "forward_velocity",
                   "lateral_velocity", "vertical_velocity", "altitude"]
 SETPOINT_COLUMNS = ["setpoint_pitch_rate", "setpoint_yaw_rate", "setpoint_roll_rate",
@@ -93,7 +93,7 @@ class Simulation:
                                                          "halteres.rate"), self._halteres))
             self.columns += HALTERE_COLUMNS
         self.vision = None
-        self.visual = {"wfi": math.nan, "stripe_angle": math.nan}
+        self.visual = {"wfi": math.nan, "stripe_angle": math.nan, "forward_flow": math.nan}
         if scenario.sensors.vision:
             self.vision = Vision(scenario.build_scene(), scenario.vision)
             self.tasks.append(Task("vision", steps_for(1 / scenario.vision.rate, dt,
@@ -106,6 +106,9 @@ class Simulation:
             if cfg is not None and cfg.sensing.rates == "halteres" and self.halteres is None:
                 raise ScenarioError("controller.sensing.rates is 'halteres' but "
                                     "sensors.halteres is false")
+            if cfg is not None and cfg.sensing.velocity == "visual" and self.vision is None:
+                raise ScenarioError("controller.sensing.velocity is 'visual' but "
+                                    "sensors.vision is false")
             if self.controller is None:
                 self.controller = FlightController(cfg, self.plant.limits)
             rate = cfg.rate if cfg is not None else 1000.0
@@ -175,17 +178,23 @@ class Simulation:
     def perceived(self) -> dict[str, float]:
         """The 'ideal' estimates: the true state low-passed at every physics step
         (`Plant.smoothed`), so the wingbeat ripple neither reaches the derivative terms
-        nor aliases into the control rate."""
+        nor aliases into the control rate. With ``controller.sensing.velocity: visual``
+        the forward velocity is the translation neuron's output over its calibrated gain
+        (``forward_flow / forward_flow_gain``, m/s) instead."""
         smooth = self.plant.smoothed()
         rates = named_rates(smooth[0:3])
         vx, vy, vz = smooth[3:6]
         yaw = self.plant.state()["yaw"]
         c, s = math.cos(yaw), math.sin(yaw)
-        return {
+        est = {
             "roll_rate": rates[0], "pitch_rate": rates[1], "yaw_rate": rates[2],
             "forward_velocity": c * vx + s * vy, "lateral_velocity": -s * vx + c * vy,
             "vertical_velocity": vz, "altitude": smooth[8], **self.visual,
         }
+        sensing = self.scenario.controller.sensing if self.scenario.controller else None
+        if sensing is not None and sensing.velocity == "visual":
+            est["forward_velocity"] = self.visual["forward_flow"] / sensing.forward_flow_gain
+        return est
 
     def _control(self) -> None:
         est = self.perceived()
