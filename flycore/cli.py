@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -92,8 +93,9 @@ def cmd_info(args) -> int:
 def cmd_presets(args) -> int:
     for path in sorted(scn.PRESET_DIR.glob("*.yaml")):
         data = yaml.safe_load(path.read_text()) or {}
-        lines = str(data.get("description", "")).strip().splitlines()
-        print(f"{path.stem:24s} {lines[0] if lines else ''}")
+        text = " ".join(str(data.get("description", "")).split())
+        first = re.split(r"(?<!Eqs)(?<!Eq)(?<!Fig)\. ", text)[0].rstrip(".")  # a sentence
+        print(f"{path.stem:24s} {first}")
     return 0
 
 

@@ -165,3 +165,15 @@ def test_cli_run_reports_divergence_and_still_writes_the_record(tmp_path, monkey
     out = tmp_path / "run.csv"
     assert cli.main(["run", "hover", "--duration", "0.01", "--out", str(out)]) == 3
     assert len(out.read_text().splitlines()) == 1 + 5  # header + rows to 2 ms
+
+
+def test_presets_lists_every_preset_with_a_description_and_each_validates(capsys):
+    from flycore.scenario import PRESET_DIR
+
+    assert cli.main(["presets"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    names = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
+    assert [line.split()[0] for line in lines] == names
+    for line, name in zip(lines, names, strict=True):
+        assert len(line.split(None, 1)[1]) > 20
+        load(name)  # every preset is a valid scenario
