@@ -31,6 +31,8 @@ def cmd_run(args) -> int:
     from flycore.plant import Divergence
     from flycore.simulation import Simulation
 
+    if args.out and args.out.suffix not in (".csv", ".parquet"):
+        raise scn.ScenarioError(f"--out {args.out}: use a .csv or .parquet file name")
     scenario = _load(args)
     sim = Simulation(scenario)
     bar = None

@@ -177,3 +177,8 @@ def test_presets_lists_every_preset_with_a_description_and_each_validates(capsys
     for line, name in zip(lines, names, strict=True):
         assert len(line.split(None, 1)[1]) > 20
         load(name)  # every preset is a valid scenario
+
+
+def test_run_refuses_an_unknown_output_format_before_simulating(tmp_path, capsys):
+    assert cli.main(["run", "hover", "--out", str(tmp_path / "run.txt")]) == 2
+    assert "use a .csv or .parquet" in capsys.readouterr().err
