@@ -22,6 +22,15 @@ def _run(name: str, overrides=(), progress=None):
     return sim.recorder.as_dict(), sim.plant.f0
 
 
+def _tracking(ax, r, f, signal, setpoint, label, ylabel, loc):
+    """A signal (grey), its wingbeat average and its set-point, as in Figs. 10–12."""
+    ax.plot(r["t"], r[signal], color="0.8", lw=0.6)
+    ax.plot(r["t"], wingbeat_average(r["t"], r[signal], f), label=label)
+    ax.plot(r["t"], r[setpoint], "r", label="set-point")
+    ax.set(ylabel=ylabel)
+    ax.legend(loc=loc)
+
+
 def _axes(plt, rows: int, title: str):
     fig, axes = plt.subplots(rows, 1, figsize=(7, 2.6 * rows), sharex=True, squeeze=False)
     fig.suptitle(title)
@@ -59,31 +68,24 @@ def make_figures(out: str | Path, progress=None) -> list[Path]:
 
     r, f = _run("pitch_rate_sine", progress=progress)
     fig, (ax,) = _axes(plt, 1, "Fig. 10 — tracking a sinusoidal pitch-rate command")
-    ax.plot(r["t"], r["pitch_rate"], color="0.8", lw=0.6, label="pitch rate")
-    ax.plot(r["t"], wingbeat_average(r["t"], r["pitch_rate"], f), label="wingbeat average")
-    ax.plot(r["t"], r["setpoint_pitch_rate"], "r", label="command")
-    ax.set(xlabel="time (s)", ylabel="pitch rate (rad/s)")
-    ax.legend(loc="upper right")
+    _tracking(ax, r, f, "pitch_rate", "setpoint_pitch_rate", "pitch rate (wingbeat average)",
+              "pitch rate (rad/s)", "upper right")
+    ax.set(xlabel="time (s)")
     save(fig, "fig10_pitch_rate.png")
 
     r, f = _run("forward_step", progress=progress)
     fig, (a, b) = _axes(plt, 2, "Fig. 11 — forward-velocity step")
-    a.plot(r["t"], r["vx"], color="0.8", lw=0.6)
-    a.plot(r["t"], wingbeat_average(r["t"], r["vx"], f), label="forward velocity")
-    a.plot(r["t"], r["setpoint_forward_velocity"], "r", label="set-point")
-    a.set(ylabel="velocity (m/s)")
-    a.legend(loc="lower right")
+    _tracking(a, r, f, "vx", "setpoint_forward_velocity", "forward velocity",
+              "velocity (m/s)", "lower right")
     b.plot(r["t"], np.degrees(r["pitch"]))
     b.set(xlabel="time (s)", ylabel="body pitch angle (°)")
     save(fig, "fig11_forward_step.png")
 
     r, f = _run("vertical_velocity_step", progress=progress)
     fig, (ax,) = _axes(plt, 1, "Fig. 12 — vertical-velocity step")
-    ax.plot(r["t"], r["vz"], color="0.8", lw=0.6)
-    ax.plot(r["t"], wingbeat_average(r["t"], r["vz"], f), label="vertical velocity")
-    ax.plot(r["t"], r["setpoint_vertical_velocity"], "r", label="set-point")
-    ax.set(xlabel="time (s)", ylabel="velocity (m/s)")
-    ax.legend(loc="lower right")
+    _tracking(ax, r, f, "vz", "setpoint_vertical_velocity", "vertical velocity",
+              "velocity (m/s)", "lower right")
+    ax.set(xlabel="time (s)")
     save(fig, "fig12_vertical_step.png")
 
     r, f = _run("tunnel", progress=progress)

@@ -123,8 +123,9 @@ def test_hover_on_haltere_estimates_stays_within_5_mm():
     assert np.degrees(np.abs(r["roll"])).max() < 2
 
 
-def test_snapshot_restore_with_vision_and_control_repeats_bit_for_bit():
-    sim = Simulation(load("tunnel", duration=0.1))
+@pytest.mark.parametrize("preset", ["hover", "tunnel"])  # halteres; vision and control
+def test_snapshot_restore_repeats_the_run_bit_for_bit(preset):
+    sim = Simulation(load(preset, duration=0.1))
     sim.advance(0.02)
     snap = sim.snapshot()
     sim.advance(0.02)

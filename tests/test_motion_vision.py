@@ -21,6 +21,7 @@ from flycore.motion_vision import (
     lognormal_impulse,
     lognormal_support,
 )
+from flycore.rotations import rotation_from_euler
 from flycore.scene import drum, tunnel
 
 TUNNEL_WIDTH = 0.05  # m, the paper's 50 mm tunnel (§II.E.5 demo)
@@ -28,13 +29,13 @@ SPEED = 0.3  # m/s forward
 
 
 def rot_z(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    """Rotation about world z by a (rad): a yaw (flycore.rotations)."""
+    return rotation_from_euler(0.0, 0.0, a)
 
 
 def rot_y(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    """Rotation about y by a (rad): nose-down for a > 0, so pitch = −a."""
+    return rotation_from_euler(0.0, -a, 0.0)
 
 
 # --------------------------------------------------------------------------- photoreceptors

@@ -94,17 +94,6 @@ def test_bad_set_exits_with_status_2_and_names_the_field():
     assert "kinematics.frequency" in proc.stderr
 
 
-def test_snapshot_restore_repeats_the_run_bit_for_bit():
-    sim = Simulation(load("hover", duration=0.02))
-    sim.advance(0.005)
-    snap = sim.snapshot()
-    sim.advance(0.005)
-    first = sim.recorder.array()
-    sim.restore(snap)
-    sim.advance(0.005)
-    np.testing.assert_array_equal(sim.recorder.array(), first)
-
-
 def test_bounded_recorder_keeps_the_newest_rows():
     sim = Simulation(load("hover"), window=5)
     sim.advance(0.005)

@@ -10,6 +10,7 @@ from pydantic import ValidationError
 from scipy.spatial import cKDTree
 
 from flycore.render import FACE_AXES, CubemapRenderer
+from flycore.rotations import rotation_from_euler
 from flycore.scene import (
     BoxPrimitive,
     CheckerTexture,
@@ -28,13 +29,13 @@ N = 32  # faces in these tests: enough pixels, fast
 
 
 def rot_z(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    """Rotation about world z by a (rad): a yaw (flycore.rotations)."""
+    return rotation_from_euler(0.0, 0.0, a)
 
 
 def rot_y(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    """Rotation about y by a (rad): nose-down for a > 0, so pitch = −a."""
+    return rotation_from_euler(0.0, -a, 0.0)
 
 
 SKY = (0.3, 0.5, 0.9)

@@ -6,13 +6,12 @@ by prescribed body motion for the calibration.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
 from flycore.calibration import forward_flow_gain
 from flycore.motion_vision import Vision, VisionParams
+from flycore.rotations import rotation_from_euler
 from flycore.scenario import load
 from flycore.scene import tunnel
 from flycore.simulation import Simulation
@@ -25,8 +24,8 @@ WALL_CLEARANCE = 0.025 - 2.9e-3  # tunnel half-width minus the wing tip's reach 
 
 
 def rot_z(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    """Rotation about world z by a (rad): a yaw (flycore.rotations)."""
+    return rotation_from_euler(0.0, 0.0, a)
 
 
 @pytest.fixture(scope="module")
