@@ -23,7 +23,7 @@ bench: $(STAMP)
 	$(VENV)/bin/flycore bench --convergence
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check flycore tests benchmarks
+	$(VENV)/bin/ruff check flycore tests benchmarks server
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

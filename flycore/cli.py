@@ -11,6 +11,7 @@ from pathlib import Path
 
 import yaml
 
+from flycore import __version__
 from flycore import scenario as scn
 
 
@@ -93,11 +94,11 @@ def cmd_info(args) -> int:
 
 
 def cmd_presets(args) -> int:
-    for path in sorted(scn.PRESET_DIR.glob("*.yaml")):
+    for name, path in sorted(scn.preset_paths().items()):
         data = yaml.safe_load(path.read_text()) or {}
         text = " ".join(str(data.get("description", "")).split())
         first = re.split(r"(?<!Eqs)(?<!Eq)(?<!Fig)\. ", text)[0].rstrip(".")  # a sentence
-        print(f"{path.stem:24s} {first}")
+        print(f"{name:24s} {first}")
     return 0
 
 
@@ -114,14 +115,14 @@ def cmd_figures(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from benchmarks.plant import bench_plant, convergence
+    from flycore.benchmarks.plant import bench_plant, convergence
 
     results = {"plant": bench_plant()}
     if args.convergence:
         results["convergence"] = convergence()
-    from benchmarks.closed_loop import bench_closed_loop
-    from benchmarks.halteres import bench_halteres
-    from benchmarks.vision import bench_vision
+    from flycore.benchmarks.closed_loop import bench_closed_loop
+    from flycore.benchmarks.halteres import bench_halteres
+    from flycore.benchmarks.vision import bench_vision
 
     results["halteres"] = bench_halteres()
     results["vision"] = bench_vision()
@@ -140,6 +141,7 @@ def cmd_bench(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="flycore", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"flycore {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     def scenario_args(p, positional_default="hover"):

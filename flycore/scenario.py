@@ -9,6 +9,7 @@ everything else is SI.
 from __future__ import annotations
 
 import math
+from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
@@ -22,7 +23,13 @@ from flycore.motion_vision import VisionParams
 from flycore.scene import Scene
 from flycore.wind import Vector, Wind
 
-PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
+
+def preset_paths() -> dict[str, Path]:
+    """The shipped presets by name (presets/ in the repository, installed as the
+    package data ``flycore.presets``)."""
+    root = resources.files("flycore.presets")
+    return {p.name.removesuffix(".yaml"): Path(str(p)) for p in root.iterdir()
+            if p.name.endswith(".yaml")}
 
 
 class _Strict(BaseModel):
@@ -282,10 +289,10 @@ def resolve(name_or_path: str) -> Path:
     p = Path(name_or_path)
     if p.suffix in (".yaml", ".yml", ".json") and p.exists():
         return p
-    preset = PRESET_DIR / f"{name_or_path}.yaml"
-    if preset.exists():
-        return preset
-    known = sorted(x.stem for x in PRESET_DIR.glob("*.yaml"))
+    presets = preset_paths()
+    if name_or_path in presets:
+        return presets[name_or_path]
+    known = sorted(presets)
     raise ScenarioError(f"no scenario file or preset named {name_or_path!r}; presets: {known}")
 
 

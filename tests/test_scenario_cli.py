@@ -157,11 +157,11 @@ def test_cli_run_reports_divergence_and_still_writes_the_record(tmp_path, monkey
 
 
 def test_presets_lists_every_preset_with_a_description_and_each_validates(capsys):
-    from flycore.scenario import PRESET_DIR
+    from flycore.scenario import preset_paths
 
     assert cli.main(["presets"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
-    names = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
+    names = sorted(preset_paths())
     assert [line.split()[0] for line in lines] == names
     for line, name in zip(lines, names, strict=True):
         assert len(line.split(None, 1)[1]) > 20

@@ -1,0 +1,1 @@
+"""The preset scenarios, shipped as package data (`flycore.scenario.preset_paths`)."""
