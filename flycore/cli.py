@@ -56,8 +56,8 @@ def cmd_run(args) -> int:
         if bar:
             bar.close()
     if args.out:
-        path = sim.recorder.save(args.out)
-        print(f"wrote {len(sim.recorder)} rows × {len(sim.columns)} columns to {path}",
+        rows = sim.recorder.save(args.out)
+        print(f"wrote {rows} rows × {len(sim.columns)} columns to {args.out}",
               file=sys.stderr)
     return status
 
@@ -139,6 +139,14 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_serve(args) -> int:
+    from flycore_server.main import serve  # the only place flycore reaches the server
+
+    return serve(args.scenario, host=args.host, port=args.port, viewer_port=args.viewer_port,
+                 viewer=not args.no_viewer, data_dir=args.data_dir,
+                 run_workers=args.run_workers, window=args.window, overrides=args.set or [])
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="flycore", description=__doc__)
     parser.add_argument("--version", action="version", version=f"flycore {__version__}")
@@ -177,6 +185,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="one JSON object")
     p.add_argument("--convergence", action="store_true", help="also the dt/element study")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("serve", help="the server: REST API, browser viewer, live session",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("scenario", nargs="?", default="hover",
+                   help="preset name or YAML file, loaded paused at t = 0")
+    p.add_argument("--set", action="append", metavar="PATH=VALUE",
+                   help="override a scenario field, value parsed as YAML (repeatable)")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    p.add_argument("--port", type=int, default=8000, help="REST API and front page port")
+    p.add_argument("--viewer-port", type=int, default=8080, help="viser viewer port")
+    p.add_argument("--no-viewer", action="store_true", help="serve the API only")
+    p.add_argument("--data-dir", type=Path, default=Path("flycore-data"),
+                   help="headless runs, uploads and saved live recordings")
+    p.add_argument("--run-workers", type=int, default=1,
+                   help="headless runs at once, each in a worker process")
+    p.add_argument("--window", type=float, default=180.0,
+                   help="seconds of live recording kept (a ring buffer)")
+    p.set_defaults(func=cmd_serve)
 
     args = parser.parse_args(argv)
     try:

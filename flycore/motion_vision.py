@@ -531,8 +531,7 @@ class Vision:
             translation; :class:`TranslationNeuron`).
         """
         R = np.asarray(R_world_from_head, dtype=np.float64)
-        self.renderer.render_into(position, R, self._pixels)
-        self.eye.sample_planar_into(self._pixels, self._rgb)
+        self._look_into(position, R)
         _luminance(self._rgb, self._lum)
         v = self.photoreceptors.step(self._lum)
         self._emd = self.emds.step(v)
@@ -540,6 +539,16 @@ class Vision:
         up = R[2] if self.params.stripe_uses_attitude else None  # world z in the head frame
         return {"wfi": wfi, "stripe_angle": self.stripe.step(self._rgb, up),
                 "forward_flow": self.translation(self._emd)}
+
+    def _look_into(self, position: np.ndarray, R: np.ndarray) -> None:
+        self.renderer.render_into(position, R, self._pixels)
+        self.eye.sample_planar_into(self._pixels, self._rgb)
+
+    def look(self, position: np.ndarray, R_world_from_head: np.ndarray) -> np.ndarray:
+        """The ommatidia's RGB (n, 3) at a head pose (as in `step`), without advancing the
+        photoreceptors or EMDs — a view for display, not a sample of the motion pathway."""
+        self._look_into(position, np.asarray(R_world_from_head, dtype=np.float64))
+        return self._rgb.copy()
 
     @property
     def ommatidia(self) -> np.ndarray:

@@ -33,6 +33,7 @@ from flycore.kinematics import (
     wing_rotation,
     wing_rotation_into,
 )
+from flycore.perturbations import compile_pulses
 from flycore.rotations import (
     euler_zyx,
     exp_so3,
@@ -134,7 +135,7 @@ C_LIFT, C_DRAG, C_CP, C_MOMENT_SIN, C_MOMENT_COS = 0, 1, 2, 3, 4
 @njit(cache=True)
 def plant_kernel(
     q, dq, t, dt, clock, modes, coeffs, scal, coef, geom, hinges, prev_speed, wind_table,
-    cmd, out, forces, points,
+    pulses, cmd, out, forces, points,
 ):
     """One plant step's arithmetic. Returns 0, or 1 if the state is non-finite.
 
@@ -144,6 +145,7 @@ def plant_kernel(
     modes : (5,) deformation-mode commands (ModeCommands order)
     coeffs : baseline spline coefficients; scal, coef : packed parameters (S_*, C_*)
     geom : (wings, 4, elements) [r, Δr, c, x_le]; hinges : (wings, 4) [hinge (m), side]
+    pulses : (n, 5) external torque pulses [start, end, τ body FLU] (flycore.perturbations)
     Writes the DART commands `cmd` (free joint: generalised aerodynamic force
     [moment about the COM, force], world; wings: joint velocity), `out` (OUT_*),
     and each wing's element forces and points (`forces`, `points`: (wings, elements, 3)).
@@ -214,6 +216,11 @@ def plant_kernel(
     cmd[3:6] = f_tot
     out[0:3] = f_tot
     out[3:6] = m_tot
+    for i in range(pulses.shape[0]):  # external torques: commanded, not aerodynamic
+        if pulses[i, 0] <= t < pulses[i, 1]:
+            for j in range(3):
+                cmd[j] += (r_body[j, 0] * pulses[i, 2] + r_body[j, 1] * pulses[i, 3]
+                           + r_body[j, 2] * pulses[i, 4])
     a = scal[S_SMOOTH]
     for i in range(3):
         w_local[i] = r_body[0, i] * w_body[0] + r_body[1, i] * w_body[1] + r_body[2, i] * w_body[2]
@@ -313,6 +320,7 @@ class Plant:
         coef[C_MOMENT_SIN], coef[C_MOMENT_COS] = bp.moment_sin, bp.moment_cos
         self.scal, self.coef = scal, coef
         self.wind_table = self.scenario.wind.compile()
+        self.pulse_table = compile_pulses(self.scenario.perturbations)
 
     # --- state -----------------------------------------------------------------
     def reset(self) -> None:
@@ -382,7 +390,7 @@ class Plant:
         """Advance n physics steps with the current mode commands."""
         skel, world = self.skel, self.world
         fixed = (self.baseline.coeffs, self.scal, self.coef, self.geom, self.hinges,
-                 self.prev_speed, self.wind_table, self.cmd, self.out,
+                 self.prev_speed, self.wind_table, self.pulse_table, self.cmd, self.out,
                  self.element_forces, self.element_points)
         cmd, clock, modes, dt = self.cmd, self.clock, self.modes, self.dt
         constrained = self.scenario.body_motion.kind != "free"

@@ -25,6 +25,15 @@ class Recorder:
         self._n = 0  # rows ever appended
         self._start = 0  # ring-buffer start (bounded mode)
 
+    @classmethod
+    def from_array(cls, columns: list[str], data: np.ndarray) -> Recorder:
+        """An unbounded recorder holding `data` (rows × columns), e.g. read back from a
+        Parquet recording, so that it saves exactly as the original would."""
+        rec = cls(columns)
+        rec._data = np.array(data, dtype=float, copy=True).reshape(-1, len(columns))
+        rec._n = rec._data.shape[0]
+        return rec
+
     def __len__(self) -> int:
         return min(self._n, self.window) if self.window else self._n
 
@@ -56,17 +65,21 @@ class Recorder:
         """Forget rows appended after the first n (to restore a snapshot)."""
         self._n = min(self._n, n)
 
-    def save(self, path: str | Path) -> Path:
-        """Write CSV (``.csv``) or Parquet (``.parquet``), chosen by the extension."""
+    def save(self, path: str | Path, since: float | None = None) -> int:
+        """Write CSV (``.csv``) or Parquet (``.parquet``), chosen by the extension; only the
+        rows from time `since` (s, column ``t``) on when given. Returns the rows written."""
         path = Path(path)
+        data = self.array()
+        if since is not None:
+            data = data[data[:, self.index["t"]] >= since]
         if path.suffix == ".csv":
-            np.savetxt(path, self.array(), delimiter=",", header=",".join(self.columns),
+            np.savetxt(path, data, delimiter=",", header=",".join(self.columns),
                        comments="", fmt="%.10g")
         elif path.suffix == ".parquet":
             import pyarrow as pa
             import pyarrow.parquet as pq
 
-            pq.write_table(pa.table(self.as_dict()), path)
+            pq.write_table(pa.table({c: data[:, i] for i, c in enumerate(self.columns)}), path)
         else:
             raise ValueError(f"--out {path}: use a .csv or .parquet file name")
-        return path
+        return data.shape[0]

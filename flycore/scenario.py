@@ -20,6 +20,7 @@ from flycore.aero import BodyAeroParams, WingAeroParams
 from flycore.control import ControllerConfig
 from flycore.halteres import HaltereParams
 from flycore.motion_vision import VisionParams
+from flycore.perturbations import TorquePulse
 from flycore.scene import Scene
 from flycore.wind import Vector, Wind
 
@@ -213,6 +214,8 @@ class Scenario(_Strict):
     kinematics: KinematicsConfig = Field(default_factory=KinematicsConfig)
     aero: AeroConfig = Field(default_factory=AeroConfig)
     wind: Wind = Field(default_factory=Wind)
+    perturbations: list[TorquePulse] = Field(
+        default_factory=list, max_length=64, description="external torque pulses on the body")
     record: RecordConfig = Field(default_factory=RecordConfig)
     sensors: SensorsConfig = Field(default_factory=SensorsConfig)
     halteres: HaltereParams = Field(default_factory=HaltereParams)

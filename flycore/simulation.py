@@ -21,6 +21,7 @@ from flycore.control import FlightController
 from flycore.halteres import Halteres
 from flycore.kinematics import MODE_NAMES
 from flycore.motion_vision import Vision
+from flycore.perturbations import compile_pulses
 from flycore.plant import OUT_OMEGA, Divergence, Plant
 from flycore.recorder import Recorder
 from flycore.rotations import exp_so3, named_rates
@@ -52,7 +53,7 @@ class Task:
 
 # Scenario sections that may change while a simulation runs (the rest shapes the
 # model: changing them needs a new Simulation).
-LIVE_FIELDS = {"controller", "wind", "scene_motion"}
+LIVE_FIELDS = {"controller", "wind", "scene_motion", "perturbations"}
 
 
 def steps_for(interval: float, dt: float, name: str) -> int:
@@ -211,6 +212,7 @@ class Simulation:
         ``wind.steady``…). The value is validated; a bad one raises ScenarioError naming
         the field and changes nothing."""
         *parents, leaf = path.split(".")
+        section = path.split(".")[0]
         node: Any = self.scenario
         for key in parents:
             node = node[int(key)] if isinstance(node, list) else getattr(node, key, None)
@@ -218,7 +220,7 @@ class Simulation:
                 raise ScenarioError(f"{path}: no such field")
         if not isinstance(node, BaseModel) or leaf not in type(node).model_fields:
             raise ScenarioError(f"{path}: no such field")
-        if path.split(".")[0] not in LIVE_FIELDS:
+        if section not in LIVE_FIELDS:
             raise ScenarioError(f"{path}: cannot change while running; live fields are "
                                 f"{sorted(LIVE_FIELDS)}")
         try:
@@ -226,8 +228,10 @@ class Simulation:
         except ValidationError as err:
             msg = "; ".join(e["msg"] for e in err.errors())
             raise ScenarioError(f"{path}: {msg} (got {value!r})") from None
-        if parents and parents[0] == "wind":
+        if section == "wind":
             self.plant.wind_table = self.scenario.wind.compile()
+        elif section == "perturbations":
+            self.plant.pulse_table = compile_pulses(self.scenario.perturbations)
         if isinstance(self.controller, FlightController) and self.scenario.controller:
             self.controller.config = self.scenario.controller  # a section may be replaced
             self.controller.rebind()

@@ -30,7 +30,7 @@ def _finite_vector(v: Vector) -> Vector:
 
 
 class _Gust(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
     start: float = Field(0.0, ge=0, description="onset time t_g (s)")
 
 
@@ -75,7 +75,7 @@ class SpatialGust(BaseModel):
     """Still air where (x − point)·normal < 0, a stream of `velocity` beyond; the
     transition is abrupt (width 0) or ½(1−cos) over `width` metres along the normal."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
     kind: Literal["spatial"] = "spatial"
     point: Vector = (0.0, 0.0, 0.0)
     normal: Vector = (1.0, 0.0, 0.0)
@@ -91,7 +91,7 @@ Gust = Annotated[StepGust | CosineGust | SineGust | SpatialGust, Field(discrimin
 class Wind(BaseModel):
     """Steady wind plus gusts; all velocities in m/s, world frame."""
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
     steady: Vector = (0.0, 0.0, 0.0)
     gusts: list[Gust] = Field(default_factory=list, max_length=64)
     _check = field_validator("steady")(_finite_vector)

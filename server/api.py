@@ -1,0 +1,359 @@
+"""The REST API (FastAPI): the live session's scenario, clock, gains, wind, gusts and
+perturbations; its state as JSON or a server-sent-event stream; its recording; and
+headless runs in worker processes. docs/api.md describes every endpoint.
+
+Handlers never touch a simulation: they send the session commands (`Session.command`)
+and read its published snapshot (`Session.read`). Errors have one shape,
+``{"detail": message, "field": dotted.path or null}``: 404 unknown name, 409 a command
+the state forbids, 422 a bad value, 429 a full run queue.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import tempfile
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+from fastapi import APIRouter, FastAPI, Query, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
+from starlette.background import BackgroundTask
+
+import flycore
+from flycore import scenario as scn
+from flycore.kinematics import MODE_NAMES
+from flycore.wind import Gust
+
+from . import board as bd
+from . import schemas as sc
+from .runs import RunManager
+from .session import CommandError, Session, scenario_error
+
+PATH_FIELDS = ("kinematics.table", "morphology.body_mesh")
+ERRORS = {404: {"model": sc.Error}, 409: {"model": sc.Error}, 422: {"model": sc.Error}}
+
+
+def _clean(x: float) -> float | None:
+    return None if not math.isfinite(x) else x
+
+
+# --- scenario documents from the network ----------------------------------------------
+
+def check_paths(scenario: scn.Scenario, files_dir: Path) -> None:
+    """A scenario from a client may name files only inside the server's files folder
+    (uploads), never elsewhere on the machine."""
+    paths = {"kinematics.table": scenario.kinematics.table,
+             "morphology.body_mesh": scenario.morphology.body_mesh}
+    for k, wing in enumerate(scenario.morphology.wings):
+        paths[f"morphology.wings.{k}.mesh"] = wing.mesh
+    root = files_dir.resolve()
+    for field, value in paths.items():
+        if value is not None and not Path(value).resolve().is_relative_to(root):
+            raise CommandError(422, f"{field}: a scenario sent to the server may only name "
+                               f"files uploaded to it ({root})", field)
+
+
+def build_document(req: sc.ScenarioRequest, files_dir: Path,
+                   duration: float | None = None) -> dict:
+    """The validated scenario document a request describes (preset or document, with its
+    overrides), as plain JSON data."""
+    fields = dict(req.overrides)
+    if duration is not None:
+        fields["duration"] = duration
+    try:
+        if req.preset is not None:
+            if req.preset not in scn.preset_paths():
+                raise CommandError(404, f"no preset named {req.preset!r}", "preset")
+            scenario = scn.load(req.preset, [], **fields)
+        else:
+            full = scn.validate(req.scenario).model_dump(mode="json")
+            for key, value in fields.items():
+                scn.set_path(full, key, value)
+            scenario = scn.validate(full)
+    except scn.ScenarioError as err:
+        raise scenario_error(err) from None
+    check_paths(scenario, files_dir)
+    return scenario.model_dump(mode="json")
+
+
+def preset_summary(path: Path) -> str:
+    data = yaml.safe_load(path.read_text()) or {}
+    text = " ".join(str(data.get("description", "")).split())
+    return text.split(". ")[0].rstrip(".")
+
+
+# --- the state as JSON -----------------------------------------------------------------
+
+def state_document(session: Session) -> dict:
+    values, meta = session.read()
+    s = bd.signals(values)
+    speed = float(bd.field(values, "speed")[0])
+    c = {k: _clean(v) for k, v in s.items()}
+
+    def pick(names):
+        return {n: c[n] for n in names}
+
+    return {
+        "t": float(bd.field(values, "t")[0]) if meta.get("scenario") else 0.0,
+        "status": meta.get("status", "loading"), "reason": meta.get("reason"),
+        "diverged_at": meta.get("diverged_at"),
+        "speed": "max" if speed < 0 else speed,
+        "rtf": float(bd.field(values, "rtf")[0]), "behind": bool(bd.field(values, "behind")[0]),
+        "preset": meta.get("preset"), "scenario": meta.get("scenario"),
+        "revision": int(meta.get("revision", 0)),
+        "position": [c["x"], c["y"], c["z"]], "velocity": [c["vx"], c["vy"], c["vz"]],
+        "attitude": pick(["roll", "pitch", "yaw"]),
+        "rates": pick(["roll_rate", "pitch_rate", "yaw_rate"]),
+        "force": [c["force_x"], c["force_y"], c["force_z"]],
+        "torque": pick(["roll_torque", "pitch_torque", "yaw_torque"]),
+        "wind": [float(x) for x in bd.field(values, "wind")],
+        "sensors": pick(["haltere_roll_rate", "haltere_pitch_rate", "haltere_yaw_rate",
+                         "wfi", "stripe_angle", "forward_flow"]),
+        "estimates": {k.removeprefix("estimate_"): v for k, v in c.items()
+                      if k.startswith("estimate_")},
+        "setpoints": {k.removeprefix("setpoint_"): v for k, v in c.items()
+                      if k.startswith("setpoint_")},
+        "modes": pick(MODE_NAMES),
+    }
+
+
+# --- the app -----------------------------------------------------------------------------
+
+def create_app(session: Session, runs: RunManager, data_dir: Path,
+               web_dir: Path | None = None) -> FastAPI:
+    """The API over one live session and a run manager."""
+    app = FastAPI(title="flycore", version=flycore.__version__,
+                  description="An integrative model of insect flight control — live "
+                  "session, gains, gusts, perturbations and headless runs.")
+    files_dir = data_dir / "files"
+    tmp_dir = data_dir / "tmp"
+    tmp_dir.mkdir(parents=True, exist_ok=True)
+
+    @app.exception_handler(CommandError)
+    async def _command_error(request: Request, err: CommandError):
+        return JSONResponse(status_code=err.status,
+                            content={"detail": err.message, "field": err.field})
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation_error(request: Request, err: RequestValidationError):
+        errors = err.errors()
+        first = errors[0] if errors else {"loc": (), "msg": "invalid request"}
+        loc = [str(x) for x in first["loc"] if x not in ("body", "query", "path")]
+        field = ".".join(loc) or None
+        msg = "; ".join(f"{'.'.join(str(x) for x in e['loc'][1:]) or 'body'}: {e['msg']}"
+                        for e in errors)
+        return JSONResponse(status_code=422, content={"detail": msg, "field": field})
+
+    sim = APIRouter(tags=["session"], responses=ERRORS)
+    meta = APIRouter(tags=["presets"], responses=ERRORS)
+    headless = APIRouter(tags=["runs"], responses=ERRORS)
+
+    @meta.get("/health", response_model=sc.Health)
+    def health():
+        """Liveness and version (answers while the session runs, pauses or has diverged)."""
+        alive = session.process.is_alive()
+        return {"status": "ok", "version": flycore.__version__,
+                "session": "alive" if alive else "stopped"}
+
+    @meta.get("/presets", response_model=list[sc.Preset])
+    def presets():
+        """The shipped preset scenarios, with a one-line summary each."""
+        return [{"name": n, "summary": preset_summary(p)}
+                for n, p in sorted(scn.preset_paths().items())]
+
+    @meta.get("/presets/{name}")
+    def preset(name: str) -> dict[str, Any]:
+        """A preset's scenario document (every field, defaults filled in)."""
+        if name not in scn.preset_paths():
+            raise CommandError(404, f"no preset named {name!r}", "name")
+        return scn.load(name).model_dump(mode="json")
+
+    # --- the live session ----------------------------------------------------------
+    @sim.post("/scenario")
+    def load_scenario(req: sc.ScenarioRequest) -> dict[str, Any]:
+        """Load a preset or a scenario document (with overrides) paused at t = 0."""
+        document = build_document(req, files_dir)
+        return session.command("load", document=document, preset=req.preset)
+
+    @sim.get("/scenario")
+    def live_scenario() -> dict[str, Any]:
+        """The live scenario, with every change made since it was loaded."""
+        return session.command("scenario")
+
+    @sim.post("/sim/start", response_model=sc.State)
+    def start():
+        session.command("start")
+        return state_document(session)
+
+    @sim.post("/sim/pause", response_model=sc.State)
+    def pause():
+        session.command("pause")
+        return state_document(session)
+
+    @sim.post("/sim/reset", response_model=sc.State)
+    def reset():
+        """Back to t = 0, paused, with the live scenario as it stands (gains, gusts)."""
+        session.command("reset")
+        return state_document(session)
+
+    @sim.post("/sim/advance", response_model=sc.State)
+    def advance(req: sc.AdvanceRequest):
+        """Advance this much simulated time as fast as possible, then pause."""
+        session.command("advance", duration=req.duration)
+        return state_document(session)
+
+    @sim.put("/sim/speed", response_model=sc.State)
+    def speed(req: sc.SpeedRequest):
+        session.command("speed", speed=None if req.speed == "max" else req.speed)
+        return state_document(session)
+
+    @sim.get("/state", response_model=sc.State)
+    def state():
+        """The latest snapshot the session published (never waits for the simulation)."""
+        return state_document(session)
+
+    @sim.get("/state/stream", responses={200: {"content": {"text/event-stream": {}}}})
+    async def state_stream(request: Request,
+                           rate: float = Query(20.0, gt=0, le=100, description="Hz"),
+                           duration: float | None = Query(None, gt=0, le=86400,
+                                                          description="s, then close")):
+        """The state as server-sent events (``data: {json}``) at `rate` per second."""
+        async def events():
+            loop = asyncio.get_running_loop()
+            end = None if duration is None else loop.time() + duration
+            while end is None or loop.time() < end:
+                if await request.is_disconnected():
+                    break
+                yield f"data: {json.dumps(state_document(session))}\n\n"
+                await asyncio.sleep(1.0 / rate)
+        return StreamingResponse(events(), media_type="text/event-stream",
+                                 headers={"Cache-Control": "no-cache"})
+
+    @sim.get("/gains")
+    def gains() -> dict[str, Any]:
+        """The live controller section (gains and set-points of every loop)."""
+        return session.command("gains")
+
+    @sim.patch("/gains")
+    def patch_gains(patch: dict[str, Any]) -> dict[str, Any]:
+        """A JSON merge patch over the controller section, validated whole and applied
+        at once (e.g. ``{"forward_velocity": {"setpoint": 0.3}}``)."""
+        return session.command("patch_gains", patch=patch)
+
+    @sim.get("/gusts", response_model=list[sc.GustEntry])
+    def gusts():
+        return session.command("gusts")
+
+    @sim.post("/gusts", response_model=sc.GustEntry, status_code=201)
+    def add_gust(gust: Gust):
+        """Add one gust of the scenario's wind schema; `start` omitted means now."""
+        doc = gust.model_dump(mode="json", exclude_unset=False)
+        if "start" not in gust.model_fields_set:
+            doc.pop("start", None)
+        return session.command("add_gust", gust=doc)
+
+    @sim.delete("/gusts/{gust_id}", status_code=204)
+    def delete_gust(gust_id: int):
+        session.command("delete_gust", gust_id=gust_id)
+
+    @sim.delete("/gusts", status_code=204)
+    def delete_gusts():
+        session.command("delete_gust")
+
+    @sim.get("/wind", response_model=sc.WindRequest)
+    def wind():
+        return session.command("wind")
+
+    @sim.put("/wind", response_model=sc.WindRequest)
+    def set_wind(req: sc.WindRequest):
+        return session.command("set_wind", steady=list(req.steady))
+
+    @sim.post("/perturbations", status_code=201)
+    def perturb(req: sc.PerturbationRequest) -> dict[str, Any]:
+        """A torque pulse about a body axis, starting now (a magnetic-pulse experiment)."""
+        return session.command("perturb", axis=req.axis, torque=req.torque,
+                               duration=req.duration)
+
+    @sim.get("/recording", responses={200: {"content": {"text/csv": {},
+                                                        "application/octet-stream": {}}}})
+    def recording(format: Literal["csv", "parquet"] = "csv",
+                  since: float | None = Query(None, ge=0, description="s")):
+        """The live session's recorded time series (the columns of `flycore run`)."""
+        path = Path(tempfile.mkstemp(suffix=f".{format}", dir=tmp_dir)[1])
+        session.command("recording", path=str(path), since=since)
+        return _file(path, format, "recording", delete=True)
+
+    # --- headless runs -------------------------------------------------------------
+    @headless.post("/runs", response_model=sc.RunStatus, status_code=202)
+    def submit_run(req: sc.RunRequest):
+        """Queue a headless run (a worker process, never the live session)."""
+        document = build_document(req, files_dir, req.duration)
+        try:
+            return runs.submit(document, req.label)
+        except OverflowError as err:
+            raise CommandError(429, str(err)) from None
+
+    @headless.get("/runs", response_model=list[sc.RunStatus])
+    def list_runs():
+        return runs.list()
+
+    def _run(run_id: str) -> dict:
+        try:
+            return runs.get(run_id)
+        except KeyError:
+            raise CommandError(404, f"no run with id {run_id!r}", "run_id") from None
+
+    @headless.get("/runs/{run_id}", response_model=sc.RunStatus)
+    def get_run(run_id: str):
+        return _run(run_id)
+
+    @headless.get("/runs/{run_id}/scenario")
+    def run_scenario(run_id: str) -> dict[str, Any]:
+        _run(run_id)
+        return json.loads((runs.root / run_id / "scenario.json").read_text())
+
+    @headless.get("/runs/{run_id}/recording")
+    def run_recording(run_id: str, format: Literal["csv", "parquet"] = "csv"):
+        _run(run_id)
+        try:
+            path = runs.recording(run_id)
+        except FileNotFoundError:
+            raise CommandError(409, f"run {run_id} has no recording yet") from None
+        if format == "parquet":
+            return _file(path, format, run_id)
+        out = Path(tempfile.mkstemp(suffix=".csv", dir=tmp_dir)[1])
+        parquet_to_csv(path, out)
+        return _file(out, format, run_id, delete=True)
+
+    @headless.delete("/runs/{run_id}", response_model=sc.RunStatus)
+    def cancel_run(run_id: str):
+        """Cancel a queued or running run (its status becomes `cancelled`)."""
+        _run(run_id)
+        return runs.cancel(run_id)
+
+    app.include_router(meta)
+    app.include_router(sim)
+    app.include_router(headless)
+    return app
+
+
+def parquet_to_csv(parquet: Path, csv: Path) -> None:
+    """A Parquet recording as `flycore run` writes CSV (through the same Recorder)."""
+    import pyarrow.parquet as pq
+
+    from flycore.recorder import Recorder
+
+    table = pq.read_table(parquet)
+    data = np.column_stack([c.to_numpy() for c in table.columns])
+    Recorder.from_array(table.column_names, data).save(csv)
+
+
+def _file(path: Path, fmt: str, stem: str, delete: bool = False) -> FileResponse:
+    media = "text/csv" if fmt == "csv" else "application/octet-stream"
+    return FileResponse(path, media_type=media, filename=f"{stem}.{fmt}",
+                        background=BackgroundTask(path.unlink) if delete else None)

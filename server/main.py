@@ -1,0 +1,67 @@
+"""`flycore serve`: the server process (uvicorn + FastAPI, and the viser viewer) beside
+the session process that owns the live simulation, and the run workers.
+
+Shutdown on Ctrl-C or SIGTERM: uvicorn stops serving, the viewer closes, the session
+saves its live recording under the data directory and exits, running headless runs are
+stopped and marked interrupted; the exit status is 0.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from pathlib import Path
+
+import uvicorn
+
+from flycore import scenario as scn
+
+
+def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
+          viewer_port: int = 8080, viewer: bool = True, data_dir: Path = Path("flycore-data"),
+          run_workers: int = 1, window: float = 180.0, overrides: list[str] = ()) -> int:
+    """Run the server until interrupted; returns the exit status."""
+    from .api import create_app
+    from .runs import RunManager
+    from .session import CommandError, Session
+
+    data_dir = Path(data_dir).resolve()
+    data_dir.mkdir(parents=True, exist_ok=True)
+    scenario = scn.load(preset, list(overrides))  # a bad preset stops here, before any process
+    session = Session(data_dir, window=window)
+    runs = RunManager(data_dir / "runs", workers=run_workers)
+    view = None
+    try:
+        session.command("load", document=scenario.model_dump(mode="json"),
+                        preset=preset if scn.resolve(preset) in scn.preset_paths().values()
+                        else None)
+        web = Path(__file__).resolve().parent.parent / "web"
+        app = create_app(session, runs, data_dir, web if web.exists() else None)
+        if viewer:
+            from .viewer import Viewer
+
+            view = Viewer(session, host=host, port=viewer_port)
+            app.state.viewer_url = view.url
+        config = uvicorn.Config(app, host=host, port=port, log_level="warning",
+                                timeout_graceful_shutdown=2)
+        server = uvicorn.Server(config)
+        # uvicorn re-raises the signal that stopped it once it has shut down; handlers of
+        # our own make that a no-op, so the cleanup below always runs and exits 0.
+        signal.signal(signal.SIGTERM, lambda *_: None)
+        signal.signal(signal.SIGINT, lambda *_: None)
+        print(f"flycore {scenario.name}: API http://{host}:{port}/ (docs /docs)"
+              + (f" · viewer {view.url}" if view else " · no viewer"), flush=True)
+        print(f"data: {data_dir} · Ctrl-C stops", flush=True)
+        server.run()
+    except CommandError as err:
+        print(f"error: {err.message}", file=sys.stderr)
+        return 2
+    finally:
+        if view is not None:
+            view.close()
+        runs.close()
+        saved = session.close()
+        if saved:
+            print(f"live recording ({saved['rows']} rows) saved to {saved['path']}",
+                  flush=True)
+    return 0

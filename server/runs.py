@@ -1,0 +1,220 @@
+"""Headless runs for scripts: each a scenario document run to its end in a worker process
+of its own — never in the interactive session's process — with its recording and status
+on disk under the data directory, so runs outlive a restart of the server.
+
+A run's folder holds ``scenario.json`` (the validated document it ran), ``status.json``
+and, once it has run, ``recording.parquet`` (every recorded row, float64: exact).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import shutil
+import threading
+import time
+import traceback
+import uuid
+from pathlib import Path
+
+STATUSES = ("queued", "running", "done", "diverged", "failed", "cancelled")
+FINISHED = {"done", "diverged", "failed", "cancelled"}
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)  # atomic: a reader never sees half a status
+
+
+def run_job(run_dir: str, progress) -> None:
+    """The worker process: run the scenario in `run_dir`, save its recording, write the
+    outcome. Whatever happens, what was recorded is saved."""
+    from flycore.plant import Divergence
+    from flycore.scenario import validate
+    from flycore.simulation import Simulation
+
+    folder = Path(run_dir)
+    status = json.loads((folder / "status.json").read_text())
+    started = time.time()
+    sim = None
+    try:
+        scenario = validate(json.loads((folder / "scenario.json").read_text()))
+        sim = Simulation(scenario)
+        duration = scenario.duration
+        sim.run(lambda t: setattr(progress, "value", t / duration))
+        status.update(status="done", error=None)
+    except Divergence as err:
+        status.update(status="diverged", error=str(err))
+    except Exception as err:  # reported, never lost
+        traceback.print_exc()
+        status.update(status="failed", error=f"{type(err).__name__}: {err}")
+    finally:
+        if sim is not None:
+            sim.recorder.save(folder / "recording.parquet")
+            status["rows"] = len(sim.recorder)
+            status["t"] = sim.t
+        status.update(progress=progress.value, wall_time=time.time() - started,
+                      finished=time.time())
+        _write_json(folder / "status.json", status)
+
+
+class RunManager:
+    """Queue and workers for headless runs.
+
+    Parameters
+    ----------
+    root : folder of the runs (one sub-folder each)
+    workers : runs at once, each in its own process
+    max_queued : runs waiting at most; past it `submit` refuses (HTTP 429)
+    """
+
+    def __init__(self, root: Path, workers: int = 1, max_queued: int = 100):
+        self.root = Path(root)
+        self.root.mkdir(parents=True, exist_ok=True)
+        self.workers, self.max_queued = workers, max_queued
+        self._ctx = mp.get_context("spawn")
+        self._lock = threading.Lock()
+        self._running: dict[str, tuple] = {}  # id → (process, progress value)
+        self._queue: list[str] = []
+        self._stop = threading.Event()
+        self._recover()
+        self._thread = threading.Thread(target=self._schedule, name="flycore-runs",
+                                        daemon=True)
+        self._thread.start()
+
+    def _recover(self) -> None:
+        """Runs left by an earlier server: queued ones wait again, running ones failed."""
+        for folder in sorted(self.root.iterdir(), key=lambda p: p.stat().st_mtime):
+            path = folder / "status.json"
+            if not path.exists():
+                continue
+            status = json.loads(path.read_text())
+            if status["status"] == "queued":
+                self._queue.append(status["id"])
+            elif status["status"] == "running":
+                status.update(status="failed",
+                              error="interrupted: the server stopped while it ran")
+                _write_json(path, status)
+
+    # --- the API's side ----------------------------------------------------------
+    def submit(self, document: dict, label: str | None = None) -> dict:
+        """Queue a validated scenario document; returns its status. Raises OverflowError
+        when the queue is full."""
+        with self._lock:
+            if len(self._queue) >= self.max_queued:
+                raise OverflowError(f"{len(self._queue)} runs are already queued (the limit "
+                                    f"is {self.max_queued}); wait or cancel some")
+            run_id = time.strftime("%Y%m%d-%H%M%S-") + uuid.uuid4().hex[:6]
+            folder = self.root / run_id
+            folder.mkdir()
+            _write_json(folder / "scenario.json", document)
+            status = {"id": run_id, "status": "queued", "label": label,
+                      "scenario": document.get("name"), "duration": document.get("duration"),
+                      "created": time.time(), "progress": 0.0, "error": None,
+                      "wall_time": None}
+            _write_json(folder / "status.json", status)
+            self._queue.append(run_id)
+        return status
+
+    def get(self, run_id: str) -> dict:
+        """A run's status (KeyError if unknown)."""
+        folder = self.root / run_id
+        path = folder / "status.json"
+        if "/" in run_id or run_id.startswith(".") or not path.exists():
+            raise KeyError(run_id)
+        status = json.loads(path.read_text())
+        running = self._running.get(run_id)
+        if running is not None and status["status"] == "running":
+            status["progress"] = running[1].value
+            status["wall_time"] = time.time() - status["started"]
+        return status
+
+    def list(self) -> list[dict]:
+        """Every run, newest first."""
+        ids = [p.name for p in self.root.iterdir() if (p / "status.json").exists()]
+        return [self.get(i) for i in sorted(ids, reverse=True)]
+
+    def recording(self, run_id: str) -> Path:
+        """The run's Parquet recording (FileNotFoundError while it has none)."""
+        self.get(run_id)
+        path = self.root / run_id / "recording.parquet"
+        if not path.exists():
+            raise FileNotFoundError(run_id)
+        return path
+
+    def cancel(self, run_id: str) -> dict:
+        """Cancel a queued or running run (a finished one is left as it is)."""
+        with self._lock:
+            status = self.get(run_id)
+            if status["status"] == "queued":
+                self._queue.remove(run_id)
+                status.update(status="cancelled", error="cancelled before it ran")
+                _write_json(self.root / run_id / "status.json", status)
+                return status
+            running = self._running.get(run_id)
+        if running is not None:
+            running[0].terminate()
+            running[0].join(10)
+            self._reap()
+        return self.get(run_id)
+
+    def delete(self, run_id: str) -> None:
+        self.get(run_id)
+        shutil.rmtree(self.root / run_id)
+
+    # --- the workers ---------------------------------------------------------------
+    def _schedule(self) -> None:
+        while not self._stop.is_set():
+            self._reap()
+            with self._lock:
+                while self._queue and len(self._running) < self.workers:
+                    self._start(self._queue.pop(0))
+            self._stop.wait(0.05)
+
+    def _start(self, run_id: str) -> None:
+        folder = self.root / run_id
+        status = json.loads((folder / "status.json").read_text())
+        status.update(status="running", started=time.time())
+        _write_json(folder / "status.json", status)
+        progress = self._ctx.Value("d", 0.0, lock=False)
+        process = self._ctx.Process(target=run_job, args=(str(folder), progress),
+                                    name=f"flycore-run-{run_id}", daemon=True)
+        process.start()
+        self._running[run_id] = (process, progress)
+
+    def _reap(self) -> None:
+        with self._lock:
+            for run_id, (process, progress) in list(self._running.items()):
+                if process.is_alive():
+                    continue
+                process.join()
+                del self._running[run_id]
+                path = self.root / run_id / "status.json"
+                status = json.loads(path.read_text())
+                if status["status"] == "running":  # the worker died before reporting
+                    cause = ("cancelled" if process.exitcode == -15 else
+                             f"the worker process ended with exit code {process.exitcode}")
+                    status.update(status="cancelled" if process.exitcode == -15 else "failed",
+                                  error=cause, progress=progress.value,
+                                  wall_time=time.time() - status["started"])
+                    _write_json(path, status)
+
+    def close(self) -> None:
+        """Stop scheduling; running workers are stopped and marked failed (interrupted)."""
+        self._stop.set()
+        self._thread.join(5)
+        with self._lock:
+            running = list(self._running.items())
+        for run_id, (process, _) in running:
+            process.terminate()
+            process.join(10)
+            path = self.root / run_id / "status.json"
+            status = json.loads(path.read_text())
+            if status["status"] == "running":
+                status.update(status="failed",
+                              error="interrupted: the server stopped while it ran")
+                _write_json(path, status)
+        with self._lock:
+            self._running.clear()

@@ -1,0 +1,125 @@
+"""Request and response models of the REST API: everything a client sends is validated
+here, at the edge, with bounds; unknown fields are refused."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from flycore.perturbations import MAX_TORQUE
+from flycore.wind import Vector
+
+MAX_ADVANCE = 60.0  # s of simulated time per POST /sim/advance (≈ 35 s of wall time)
+MAX_RUN_DURATION = 600.0  # s of simulated time per headless run
+
+
+class _Request(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class ScenarioRequest(_Request):
+    """A preset by name, or a whole scenario document; overrides by dotted path."""
+
+    preset: str | None = Field(None, description="preset name (GET /presets)", max_length=100)
+    scenario: dict[str, Any] | None = Field(None, description="a scenario document")
+    overrides: dict[str, Any] = Field(
+        default_factory=dict, description='{"dotted.path": value}, e.g. '
+        '{"controller.forward_velocity.setpoint": 0.3}', max_length=100)
+
+    @model_validator(mode="after")
+    def _one_source(self) -> ScenarioRequest:
+        if (self.preset is None) == (self.scenario is None):
+            raise ValueError("give exactly one of 'preset' or 'scenario'")
+        return self
+
+
+class RunRequest(ScenarioRequest):
+    duration: float | None = Field(None, gt=0, le=MAX_RUN_DURATION,
+                                   description="simulated seconds (default: the scenario's)")
+    label: str | None = Field(None, max_length=200, description="a name for the run")
+
+
+class AdvanceRequest(_Request):
+    duration: float = Field(gt=0, le=MAX_ADVANCE, description="simulated seconds")
+
+
+class SpeedRequest(_Request):
+    speed: float | Literal["max"] = Field(
+        description="× real time, 0.001 (slow motion) to 100, or 'max' (as fast as it goes)")
+
+    @model_validator(mode="after")
+    def _range(self) -> SpeedRequest:
+        if self.speed != "max" and not 0.001 <= self.speed <= 100:
+            raise ValueError("speed must be 'max' or within 0.001…100 (× real time)")
+        return self
+
+
+class WindRequest(_Request):
+    steady: Vector = Field(description="steady wind (m/s, world frame)")
+
+
+class PerturbationRequest(_Request):
+    axis: Literal["pitch", "roll", "yaw"]
+    torque: float = Field(ge=-MAX_TORQUE, le=MAX_TORQUE, description="N·m about the body axis")
+    duration: float = Field(5e-3, gt=0, le=1.0, description="s (default 5 ms)")
+
+
+class Error(BaseModel):
+    detail: str
+    field: str | None = Field(None, description="the field the error is about (dotted)")
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    version: str
+    session: str
+
+
+class Preset(BaseModel):
+    name: str
+    summary: str
+
+
+class GustEntry(BaseModel):
+    id: int
+    gust: dict[str, Any]
+
+
+class State(BaseModel):
+    """The live session now (SI units; world frame z up; body rates named)."""
+
+    t: float = Field(description="s")
+    status: Literal["paused", "running", "diverged", "loading"]
+    reason: str | None = Field(None, description="why it diverged")
+    diverged_at: float | None = None
+    speed: float | Literal["max"]
+    rtf: float = Field(description="achieved real-time factor over the last second")
+    behind: bool = Field(description="the machine cannot keep the chosen speed")
+    preset: str | None
+    scenario: str | None
+    revision: int = Field(description="counts changes to the live scenario")
+    position: list[float] = Field(description="m, world")
+    velocity: list[float] = Field(description="m/s, world")
+    attitude: dict[str, float] = Field(description="roll, pitch (body angle), yaw (rad)")
+    rates: dict[str, float] = Field(description="roll_rate, pitch_rate, yaw_rate (rad/s, body)")
+    force: list[float] = Field(description="last aerodynamic force (N, world)")
+    torque: dict[str, float] = Field(description="last aerodynamic torque (N·m, body axes)")
+    wind: list[float] = Field(description="air velocity at the fly (m/s, world)")
+    sensors: dict[str, float | None]
+    estimates: dict[str, float | None]
+    setpoints: dict[str, float | None]
+    modes: dict[str, float | None]
+
+
+class RunStatus(BaseModel):
+    id: str
+    status: Literal["queued", "running", "done", "diverged", "failed", "cancelled"]
+    label: str | None = None
+    scenario: str | None = None
+    duration: float | None = None
+    created: float
+    progress: float = Field(description="0…1")
+    error: str | None = None
+    wall_time: float | None = Field(None, description="s")
+    rows: int | None = None
