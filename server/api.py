@@ -111,7 +111,7 @@ def state_document(session: Session) -> dict:
         "rates": pick(["roll_rate", "pitch_rate", "yaw_rate"]),
         "force": [c["force_x"], c["force_y"], c["force_z"]],
         "torque": pick(["roll_torque", "pitch_torque", "yaw_torque"]),
-        "wind": [float(x) for x in bd.field(values, "wind")],
+        "wind": [_clean(float(x)) for x in bd.field(values, "wind")],
         "sensors": pick(["haltere_roll_rate", "haltere_pitch_rate", "haltere_yaw_rate",
                          "wfi", "stripe_angle", "forward_flow"]),
         "estimates": {k.removeprefix("estimate_"): v for k, v in c.items()

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from flycore.perturbations import MAX_TORQUE
 from flycore.wind import Vector
@@ -48,11 +48,12 @@ class SpeedRequest(_Request):
     speed: float | Literal["max"] = Field(
         description="× real time, 0.001 (slow motion) to 100, or 'max' (as fast as it goes)")
 
-    @model_validator(mode="after")
-    def _range(self) -> SpeedRequest:
-        if self.speed != "max" and not 0.001 <= self.speed <= 100:
+    @field_validator("speed")
+    @classmethod
+    def _range(cls, v: float | str) -> float | str:
+        if v != "max" and not 0.001 <= v <= 100:
             raise ValueError("speed must be 'max' or within 0.001…100 (× real time)")
-        return self
+        return v
 
 
 class WindRequest(_Request):
@@ -87,7 +88,8 @@ class GustEntry(BaseModel):
 
 
 class State(BaseModel):
-    """The live session now (SI units; world frame z up; body rates named)."""
+    """The live session now (SI units; world frame z up; body rates named). A value the
+    state does not have (a sensor the scenario lacks, a diverged state) is null."""
 
     t: float = Field(description="s")
     status: Literal["paused", "running", "diverged", "loading"]
@@ -99,13 +101,14 @@ class State(BaseModel):
     preset: str | None
     scenario: str | None
     revision: int = Field(description="counts changes to the live scenario")
-    position: list[float] = Field(description="m, world")
-    velocity: list[float] = Field(description="m/s, world")
-    attitude: dict[str, float] = Field(description="roll, pitch (body angle), yaw (rad)")
-    rates: dict[str, float] = Field(description="roll_rate, pitch_rate, yaw_rate (rad/s, body)")
-    force: list[float] = Field(description="last aerodynamic force (N, world)")
-    torque: dict[str, float] = Field(description="last aerodynamic torque (N·m, body axes)")
-    wind: list[float] = Field(description="air velocity at the fly (m/s, world)")
+    position: list[float | None] = Field(description="m, world")
+    velocity: list[float | None] = Field(description="m/s, world")
+    attitude: dict[str, float | None] = Field(description="roll, pitch (body angle), yaw (rad)")
+    rates: dict[str, float | None] = Field(
+        description="roll_rate, pitch_rate, yaw_rate (rad/s, body)")
+    force: list[float | None] = Field(description="last aerodynamic force (N, world)")
+    torque: dict[str, float | None] = Field(description="last aerodynamic torque (N·m, body axes)")
+    wind: list[float | None] = Field(description="air velocity at the fly (m/s, world)")
     sensors: dict[str, float | None]
     estimates: dict[str, float | None]
     setpoints: dict[str, float | None]

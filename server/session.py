@@ -354,7 +354,9 @@ class SessionLoop:
             "wind": wind_velocity(sim.plant.wind_table, sim.t, q[3:6]),
             "external_torque": (torque[0], -torque[1], torque[2]),
         }
-        if sim.vision is not None:
+        if not np.all(np.isfinite(q)):
+            out["eye_valid"] = 0.0
+        elif sim.vision is not None:
             out["eye"], out["eye_valid"] = sim.vision.ommatidia.ravel(), 1.0
         elif self._display_eye is not None:
             now = time.perf_counter()
@@ -376,6 +378,8 @@ def quaternion_wxyz(r: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) of a rotation matrix."""
     from scipy.spatial.transform import Rotation
 
+    if not np.all(np.isfinite(r)):  # a diverged state: nothing to pose
+        return np.full(4, np.nan)
     x, y, z, w = Rotation.from_matrix(r).as_quat()
     return np.array([w, x, y, z])
 
