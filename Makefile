@@ -23,7 +23,7 @@ bench: $(STAMP)
 	$(VENV)/bin/flycore bench --convergence
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check flycore tests benchmarks server
+	$(VENV)/bin/ruff check flycore tests benchmarks server examples
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

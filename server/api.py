@@ -22,6 +22,7 @@ import yaml
 from fastapi import APIRouter, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
+from fastapi.staticfiles import StaticFiles
 from starlette.background import BackgroundTask
 
 import flycore
@@ -336,9 +337,16 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
         _run(run_id)
         return runs.cancel(run_id)
 
+    @meta.get("/viewer")
+    def viewer() -> dict[str, Any]:
+        """Where the 3-D viewer listens (its port on this host), or null without one."""
+        return {"port": getattr(app.state, "viewer_port", None)}
+
     app.include_router(meta)
     app.include_router(sim)
     app.include_router(headless)
+    if web_dir is not None:  # the front page at /, after the API's own paths
+        app.mount("/", StaticFiles(directory=web_dir, html=True), name="web")
     return app
 
 

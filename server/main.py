@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import signal
 import sys
+from importlib import resources
 from pathlib import Path
 
 import uvicorn
@@ -35,13 +36,12 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
         session.command("load", document=scenario.model_dump(mode="json"),
                         preset=preset if scn.resolve(preset) in scn.preset_paths().values()
                         else None)
-        web = Path(__file__).resolve().parent.parent / "web"
-        app = create_app(session, runs, data_dir, web if web.exists() else None)
+        app = create_app(session, runs, data_dir, Path(str(resources.files("flycore_server.web"))))
         if viewer:
             from .viewer import Viewer
 
             view = Viewer(session, host=host, port=viewer_port)
-            app.state.viewer_url = view.url
+            app.state.viewer_port = view.port
         config = uvicorn.Config(app, host=host, port=port, log_level="warning",
                                 timeout_graceful_shutdown=2)
         server = uvicorn.Server(config)

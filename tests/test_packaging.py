@@ -26,6 +26,7 @@ def test_wheel_installs_only_names_of_its_own(wheel):
         names = z.namelist()
     assert {t for t in tops if not t.endswith(".dist-info")} == {"flycore", "flycore_server"}
     assert "flycore/presets/hover.yaml" in names
+    assert {"flycore_server/web/index.html", "flycore_server/web/app.js"} <= set(names)
 
 
 def test_installed_wheel_runs_outside_the_checkout(wheel, tmp_path):
