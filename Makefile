@@ -1,4 +1,4 @@
-# Quick start: `make run` (set up, run the main job) and `make test` (set up, run the tests).
+# Quick start: `make run` (set up, start the server) and `make test` (set up, run the tests).
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
@@ -12,9 +12,8 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-run: $(STAMP)  ## the main job: hover preset, time series to out/hover.csv
-	mkdir -p out
-	$(VENV)/bin/flycore run hover --out out/hover.csv
+run: $(STAMP)  ## the main job: the server with the hover preset (API :8000, viewer :8080)
+	$(VENV)/bin/flycore serve hover
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -127,6 +127,10 @@ def cmd_bench(args) -> int:
     results["halteres"] = bench_halteres()
     results["vision"] = bench_vision()
     results["closed_loop"] = bench_closed_loop()
+    if not args.no_server:
+        from flycore.benchmarks.server import bench_server
+
+        results["server"] = bench_server()
     if args.json:
         print(json.dumps(results, indent=2, default=float))
     else:
@@ -184,6 +188,8 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("bench", help="benchmark figures (docs/benchmarks.md)")
     p.add_argument("--json", action="store_true", help="one JSON object")
     p.add_argument("--convergence", action="store_true", help="also the dt/element study")
+    p.add_argument("--no-server", action="store_true",
+                   help="skip the server's benchmark (it starts a `flycore serve`)")
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("serve", help="the server: REST API, browser viewer, live session",

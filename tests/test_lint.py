@@ -10,6 +10,6 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def test_ruff_is_clean():
     ruff = shutil.which("ruff") or str(Path(sys.executable).parent / "ruff")
-    proc = subprocess.run([ruff, "check", "flycore", "tests", "benchmarks", "server", "examples"], cwd=ROOT,
-                          capture_output=True, text=True)
+    proc = subprocess.run([ruff, "check", "flycore", "tests", "benchmarks", "server", "examples"],
+                          cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -329,3 +329,17 @@ def test_paths_in_documents_may_only_name_uploaded_files(server, client):
     r = client.post("/scenario", json={"scenario": {"kinematics": {"table": str(inside)}}})
     assert r.status_code == 200, r.text
     assert client.get("/scenario").json()["kinematics"]["table"] == str(inside)
+
+
+def test_a_full_run_queue_answers_429_and_keeps_what_is_queued(server, tmp_path):
+    _, session, _, data = server
+    stalled = RunManager(tmp_path / "runs", workers=0, max_queued=2)  # nothing starts
+    try:
+        client = TestClient(create_app(session, stalled, data))
+        ids = [client.post("/runs", json={"preset": "hover"}).json()["id"] for _ in range(2)]
+        full = client.post("/runs", json={"preset": "hover"})
+        assert full.status_code == 429 and "2 runs are already queued" in full.json()["detail"]
+        assert [r["id"] for r in client.get("/runs").json()] == sorted(ids, reverse=True)
+        assert all(r["status"] == "queued" for r in client.get("/runs").json())
+    finally:
+        stalled.close()

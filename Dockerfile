@@ -1,0 +1,24 @@
+# The flycore server: REST API on 8000, the 3-D viewer on 8080.
+#   docker build -t flycore .
+#   docker run --rm -p 8000:8000 -p 8080:8080 -v flycore-data:/data flycore
+# Listening on 0.0.0.0 inside the container exposes the API to whoever can reach the
+# published ports: use it on a trusted network only (see docs/api.md).
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 \
+    NUMBA_CACHE_DIR=/tmp/numba-cache
+WORKDIR /src
+COPY pyproject.toml README.md ./
+COPY flycore flycore
+COPY presets presets
+COPY benchmarks benchmarks
+COPY server server
+COPY web web
+RUN pip install . && rm -rf /src
+
+RUN useradd --create-home --uid 1000 flycore && mkdir /data && chown flycore /data
+USER flycore
+WORKDIR /home/flycore
+EXPOSE 8000 8080
+VOLUME /data
+CMD ["flycore", "serve", "hover", "--host", "0.0.0.0", "--data-dir", "/data"]

@@ -1,0 +1,128 @@
+"""The server's cost (docs/benchmarks.md), against a real `flycore serve --no-viewer` on a
+free loopback port:
+
+(a) ``POST /sim/advance`` of 1 s of `hover` against the same advance headless in this
+    process, interleaved, repeated: the ratio of real-time factors (target ≥ 0.95);
+(b) ``GET /state`` latency (p50, p99) from one client while the session runs at `max`
+    (target p99 ≤ 20 ms);
+(c) the interactive session's real-time factor at `max` alone and with a headless run
+    going in its worker process (two processes on two cores).
+
+    python -m flycore.benchmarks.server      (or `flycore bench --json`, key "server")
+"""
+
+from __future__ import annotations
+
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import httpx
+
+from flycore.scenario import load
+from flycore.simulation import Simulation
+
+
+def spread(samples: list[float]) -> dict:
+    return {"median": statistics.median(samples), "min": min(samples), "max": max(samples),
+            "n": len(samples)}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start_server(data_dir: str) -> tuple[subprocess.Popen, httpx.Client]:
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "flycore", "serve", "hover", "--no-viewer",
+                             "--port", str(port), "--data-dir", data_dir],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    api = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=300)
+    end = time.time() + 120
+    while time.time() < end:
+        try:
+            if api.get("/health").status_code == 200:
+                return proc, api
+        except httpx.TransportError:
+            time.sleep(0.2)
+    proc.kill()
+    raise RuntimeError("flycore serve did not start")
+
+
+def _session_rtf(api: httpx.Client, seconds: float) -> float:
+    """Simulated over wall seconds of the running session, read from /state."""
+    t0, w0 = api.get("/state").json()["t"], time.perf_counter()
+    time.sleep(seconds)
+    t1, w1 = api.get("/state").json()["t"], time.perf_counter()
+    return (t1 - t0) / (w1 - w0)
+
+
+def bench_server(repeats: int = 3, advance: float = 1.0, latency_requests: int = 500) -> dict:
+    with tempfile.TemporaryDirectory() as data:
+        proc, api = _start_server(data)
+        try:
+            headless = Simulation(load("hover"))
+            headless.advance(0.01)
+            api.post("/sim/advance", json={"duration": 0.01})
+            served_rtf, local_rtf = [], []
+            for _ in range(repeats):  # interleaved, so both see the same machine load
+                api.post("/sim/reset")
+                w = time.perf_counter()
+                api.post("/sim/advance", json={"duration": advance}).raise_for_status()
+                served_rtf.append(advance / (time.perf_counter() - w))
+                w = time.perf_counter()
+                headless.advance(advance)
+                local_rtf.append(advance / (time.perf_counter() - w))
+            ratios = [s / h for s, h in zip(served_rtf, local_rtf, strict=True)]
+
+            api.post("/sim/reset")
+            api.put("/sim/speed", json={"speed": "max"})
+            api.post("/sim/start")
+            time.sleep(0.5)
+            latency = []
+            for _ in range(latency_requests):
+                w = time.perf_counter()
+                api.get("/state").raise_for_status()
+                latency.append(1e3 * (time.perf_counter() - w))
+                time.sleep(0.005)
+            latency.sort()
+            alone = [_session_rtf(api, 2.0) for _ in range(repeats)]
+            run = api.post("/runs", json={"preset": "hover", "duration": 600}).json()
+            while api.get(f"/runs/{run['id']}").json()["status"] != "running":
+                time.sleep(0.1)
+            time.sleep(2.0)  # the worker's imports and numba cache load
+            beside = [_session_rtf(api, 2.0) for _ in range(repeats)]
+            api.delete(f"/runs/{run['id']}")
+            api.post("/sim/pause")
+        finally:
+            api.close()
+            proc.terminate()
+            proc.wait(60)
+    q = statistics.quantiles(latency, n=100)
+    return {
+        "advance_served_rtf": spread(served_rtf), "advance_headless_rtf": spread(local_rtf),
+        "advance_ratio": spread(ratios),
+        "state_latency_p50_ms": q[49], "state_latency_p99_ms": q[98],
+        "state_requests": len(latency),
+        "session_rtf_alone": spread(alone), "session_rtf_beside_run": spread(beside),
+    }
+
+
+UNITS = {"advance_served_rtf": "× real time", "advance_headless_rtf": "× real time",
+         "advance_ratio": "served / headless", "state_latency_p50_ms": "ms",
+         "state_latency_p99_ms": "ms", "state_requests": "count",
+         "session_rtf_alone": "× real time", "session_rtf_beside_run": "× real time"}
+
+
+if __name__ == "__main__":
+    for key, value in bench_server().items():
+        if isinstance(value, dict):
+            value = (f"median {value['median']:.3g} (min {value['min']:.3g}, "
+                     f"max {value['max']:.3g}, n {value['n']})")
+        print(f"{key:26s} {value if isinstance(value, str) else f'{value:.3g}'}  "
+              f"[{UNITS[key]}]")
