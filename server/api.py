@@ -32,6 +32,7 @@ from flycore.wind import Gust
 
 from . import board as bd
 from . import schemas as sc
+from .access import Access
 from .runs import RunManager
 from .session import CommandError, Session, scenario_error
 
@@ -57,6 +58,21 @@ def check_paths(scenario: scn.Scenario, files_dir: Path) -> None:
         if value is not None and not Path(value).resolve().is_relative_to(root):
             raise CommandError(422, f"{field}: a scenario sent to the server may only name "
                                f"files uploaded to it ({root})", field)
+
+
+def check_cost(scenario: scn.Scenario) -> None:
+    """A headless run from a client may not ask for more work or memory than a server
+    can give: its physics steps and recorded rows are bounded."""
+    steps = scenario.duration / scenario.dt
+    rows = scenario.duration / scenario.record.interval
+    if steps > sc.MAX_STEPS:
+        raise CommandError(422, f"duration: {scenario.duration} s at dt = {scenario.dt} s is "
+                           f"{steps:.3g} physics steps; a run may take at most "
+                           f"{sc.MAX_STEPS:.3g}", "duration")
+    if rows > sc.MAX_ROWS:
+        raise CommandError(422, f"record.interval: {scenario.duration} s every "
+                           f"{scenario.record.interval} s is {rows:.3g} rows; a run may "
+                           f"record at most {sc.MAX_ROWS:.3g}", "record.interval")
 
 
 def build_document(req: sc.ScenarioRequest, files_dir: Path,
@@ -126,8 +142,9 @@ def state_document(session: Session) -> dict:
 # --- the app -----------------------------------------------------------------------------
 
 def create_app(session: Session, runs: RunManager, data_dir: Path,
-               web_dir: Path | None = None) -> FastAPI:
-    """The API over one live session and a run manager."""
+               web_dir: Path | None = None, token: str | None = None) -> FastAPI:
+    """The API over one live session and a run manager; `token`, when given, is needed
+    by every request (server/access.py)."""
     app = FastAPI(title="flycore", version=flycore.__version__,
                   description="An integrative model of insect flight control — live "
                   "session, gains, gusts, perturbations and headless runs.")
@@ -153,6 +170,7 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     sim = APIRouter(tags=["session"], responses=ERRORS)
     meta = APIRouter(tags=["presets"], responses=ERRORS)
     headless = APIRouter(tags=["runs"], responses=ERRORS)
+    files = APIRouter(tags=["files"], responses=ERRORS)
 
     @meta.get("/health", response_model=sc.Health)
     def health():
@@ -294,6 +312,7 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     def submit_run(req: sc.RunRequest):
         """Queue a headless run (a worker process, never the live session)."""
         document = build_document(req, files_dir, req.duration)
+        check_cost(scn.validate(document))
         try:
             return runs.submit(document, req.label)
         except OverflowError as err:
@@ -337,6 +356,31 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
         _run(run_id)
         return runs.cancel(run_id)
 
+    @files.put("/files/{name}", status_code=201)
+    async def upload(name: str, request: Request) -> dict[str, Any]:
+        """Upload a file (a kinematics table, a mesh) that scenarios may then name by the
+        returned path; at most MAX_FILE bytes, a plain file name."""
+        if not sc.FILE_NAME.fullmatch(name):
+            raise CommandError(422, "name: letters, digits, '.', '_' and '-' only "
+                               "(1–100 characters, not starting with '.')", "name")
+        data = bytearray()
+        async for chunk in request.stream():
+            data += chunk
+            if len(data) > sc.MAX_FILE:
+                raise CommandError(413, f"a file may have at most {sc.MAX_FILE} bytes")
+        files_dir.mkdir(parents=True, exist_ok=True)
+        path = files_dir / name
+        path.write_bytes(bytes(data))
+        return {"name": name, "path": str(path), "bytes": len(data)}
+
+    @files.get("/files")
+    def list_files() -> list[dict[str, Any]]:
+        """The uploaded files, with the paths scenarios name them by."""
+        if not files_dir.exists():
+            return []
+        return [{"name": p.name, "path": str(p), "bytes": p.stat().st_size}
+                for p in sorted(files_dir.iterdir()) if p.is_file()]
+
     @meta.get("/viewer")
     def viewer() -> dict[str, Any]:
         """Where the 3-D viewer listens (its port on this host), or null without one."""
@@ -345,6 +389,8 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     app.include_router(meta)
     app.include_router(sim)
     app.include_router(headless)
+    app.include_router(files)
+    app.add_middleware(Access, token=token)
     if web_dir is not None:  # the front page at /, after the API's own paths
         app.mount("/", StaticFiles(directory=web_dir, html=True), name="web")
     return app

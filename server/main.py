@@ -8,6 +8,7 @@ stopped and marked interrupted; the exit status is 0.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from importlib import resources
@@ -22,6 +23,7 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
           viewer_port: int = 8080, viewer: bool = True, data_dir: Path = Path("flycore-data"),
           run_workers: int = 1, window: float = 180.0, overrides: list[str] = ()) -> int:
     """Run the server until interrupted; returns the exit status."""
+    from .access import token_for
     from .api import create_app
     from .runs import RunManager
     from .session import CommandError, Session
@@ -36,7 +38,9 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
         session.command("load", document=scenario.model_dump(mode="json"),
                         preset=preset if scn.resolve(preset) in scn.preset_paths().values()
                         else None)
-        app = create_app(session, runs, data_dir, Path(str(resources.files("flycore_server.web"))))
+        token = token_for(host, os.environ.get("FLYCORE_TOKEN"))
+        app = create_app(session, runs, data_dir, Path(str(resources.files("flycore_server.web"))),
+                         token=token)
         if viewer:
             from .viewer import Viewer
 
@@ -51,6 +55,9 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
         signal.signal(signal.SIGINT, lambda *_: None)
         print(f"flycore {scenario.name}: API http://{host}:{port}/ (docs /docs)"
               + (f" · viewer {view.url}" if view else " · no viewer"), flush=True)
+        if token is not None:
+            print(f"access token required; log in with http://{host}:{port}/?token={token}",
+                  flush=True)
         print(f"data: {data_dir} · Ctrl-C stops", flush=True)
         server.run()
     except CommandError as err:

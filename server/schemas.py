@@ -3,6 +3,7 @@ here, at the edge, with bounds; unknown fields are refused."""
 
 from __future__ import annotations
 
+import re
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -12,6 +13,12 @@ from flycore.wind import Vector
 
 MAX_ADVANCE = 60.0  # s of simulated time per POST /sim/advance (≈ 35 s of wall time)
 MAX_RUN_DURATION = 600.0  # s of simulated time per headless run
+# A run's work and memory: 5e7 physics steps is ~10 minutes of one core at the default
+# dt (flycore bench: ≈ 1.7× real time); 2e6 recorded rows of ~45 float64 columns ≈ 0.7 GB.
+MAX_STEPS = 5e7
+MAX_ROWS = 2e6
+MAX_FILE = 10 * 1024 * 1024  # bytes per uploaded file
+FILE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
 
 
 class _Request(BaseModel):

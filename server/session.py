@@ -170,6 +170,9 @@ class SessionLoop:
         except ScenarioError as err:
             self.status = before
             raise scenario_error(err) from None
+        except (ValueError, OSError) as err:  # what a user's mesh or table files can cause
+            self.status = before
+            raise CommandError(422, f"the scenario does not build: {err}") from None
         self.sim, self.preset = sim, preset
         self.initial = sim.snapshot()
         self.gust_ids = list(range(1, len(scenario.wind.gusts) + 1))

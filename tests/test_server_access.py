@@ -1,0 +1,108 @@
+"""Access to the server (server/access.py): the token off loopback, same-origin writes,
+bounded bodies, uploads as the only files a scenario may name, bounded runs."""
+
+import pytest
+from fastapi.testclient import TestClient
+
+from flycore_server.access import MAX_BODY, is_loopback, token_for
+from flycore_server.api import create_app
+from flycore_server.runs import RunManager
+from flycore_server.session import Session
+
+TOKEN = "s3cret-token"
+
+
+@pytest.fixture(scope="module")
+def parts(tmp_path_factory):
+    data = tmp_path_factory.mktemp("data")
+    session = Session(data, window=10.0)
+    runs = RunManager(data / "runs", workers=0)  # nothing needs to run here
+    session.command("load", document={"name": "still", "tethered": True}, preset=None)
+    yield session, runs, data
+    runs.close()
+    session.close()
+
+
+def test_loopback_needs_no_token_and_any_other_address_gets_one():
+    assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.0.2.1")
+    assert token_for("127.0.0.1", None) is None
+    assert len(token_for("0.0.0.0", None)) >= 32
+    assert token_for("0.0.0.0", "given") == "given"
+
+
+def test_without_the_token_every_endpoint_is_refused(parts):
+    session, runs, data = parts
+    client = TestClient(create_app(session, runs, data, token=TOKEN))
+    paths = TestClient(create_app(session, runs, data)).get("/openapi.json").json()["paths"]
+    checked = 0
+    for path, methods in paths.items():
+        url = path.replace("{name}", "hover").replace("{run_id}", "x").replace("{gust_id}", "1")
+        for method in methods:
+            for headers in ({}, {"Authorization": "Bearer wrong"}):
+                r = client.request(method.upper(), url, headers=headers)
+                assert r.status_code == 401, (method, url, r.status_code)
+                checked += 1
+    assert client.get("/").status_code == 401 and client.get("/openapi.json").status_code == 401
+    print(f"{checked} refused requests over {len(paths)} paths")
+    ok = client.get("/state", headers={"Authorization": f"Bearer {TOKEN}"})
+    assert ok.status_code == 200
+
+
+def test_the_login_link_sets_a_cookie_for_the_browser(parts):
+    session, runs, data = parts
+    client = TestClient(create_app(session, runs, data, token=TOKEN))
+    r = client.get(f"/health?token={TOKEN}", follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == "/health"
+    assert "HttpOnly" in r.headers["set-cookie"]
+    assert client.get("/health").status_code == 200  # the cookie now carries the token
+
+
+def test_writes_from_another_origin_are_refused(parts):
+    session, runs, data = parts
+    client = TestClient(create_app(session, runs, data))
+    r = client.post("/sim/pause", headers={"Origin": "http://evil.example"})
+    assert r.status_code == 403 and "cross-origin" in r.json()["detail"]
+    assert client.post("/sim/pause", headers={"Origin": "http://testserver"}).status_code == 200
+
+
+def test_bodies_over_the_limit_are_refused(parts):
+    session, runs, data = parts
+    client = TestClient(create_app(session, runs, data))
+    big = b"x" * (MAX_BODY + 1)
+    r = client.post("/scenario", content=big, headers={"content-type": "application/json"})
+    assert r.status_code == 413
+
+    def chunks():  # no Content-Length: the stream is cut at the limit
+        for _ in range(MAX_BODY // (1 << 20) + 1):
+            yield b"y" * (1 << 20)
+    assert client.put("/files/big.txt", content=chunks()).status_code == 413
+    assert not (data / "files" / "big.txt").exists()
+
+
+def test_uploads_are_the_only_files_a_scenario_may_name(parts):
+    session, runs, data = parts
+    client = TestClient(create_app(session, runs, data))
+    up = client.put("/files/body.stl", content=b"solid empty\nendsolid empty\n")
+    assert up.status_code == 201
+    assert client.get("/files").json()[0]["name"] == "body.stl"
+    for bad in ("..", ".hidden", "a/b", "x" * 101):
+        assert client.put(f"/files/{bad}", content=b"1").status_code in (404, 422), bad
+    r = client.post("/scenario", json={"scenario": {"morphology": {"body_mesh": "/etc/hosts"}}})
+    assert r.status_code == 422 and r.json()["field"] == "morphology.body_mesh"
+    r = client.post("/scenario", json={"scenario": {"morphology": {
+        "body_mesh": up.json()["path"]}}})
+    # The path is allowed; the empty mesh itself is what is refused, with the reason.
+    assert r.status_code == 422 and "watertight" in r.json()["detail"], r.json()
+
+
+def test_runs_are_bounded_in_steps_and_rows(parts):
+    session, runs, data = parts
+    client = TestClient(create_app(session, runs, data))
+    r = client.post("/runs", json={"preset": "hover", "duration": 600,
+                                   "overrides": {"record.interval": 1e-5}})
+    assert r.status_code == 422 and r.json()["field"] == "record.interval"
+    r = client.post("/runs", json={"preset": "hover", "duration": 600,
+                                   "overrides": {"dt": 1e-6, "halteres.rate": 1e5,
+                                                 "controller.rate": 1e4}})
+    assert r.status_code == 422 and r.json()["field"] in ("duration", "dt"), r.json()
