@@ -47,6 +47,13 @@ class Recorder:
             self._data[self._n] = row
         self._n += 1
 
+    def rows_since(self, n: int) -> np.ndarray:
+        """Rows appended after the first n (an unbounded recorder; a view, not a copy) —
+        for writing a recording out as it grows."""
+        if self.window:
+            raise ValueError("rows_since needs an unbounded recorder (window=None)")
+        return self._data[n:self._n]
+
     def array(self) -> np.ndarray:
         """All kept rows, oldest first, as an (n, columns) array (a copy)."""
         if not self.window or self._n <= self.window:

@@ -3,7 +3,10 @@ of its own — never in the interactive session's process — with its recording
 on disk under the data directory, so runs outlive a restart of the server.
 
 A run's folder holds ``scenario.json`` (the validated document it ran), ``status.json``
-and, once it has run, ``recording.parquet`` (every recorded row, float64: exact).
+and ``recording.parquet`` (every recorded row, float64: exact) once it has ended. While
+it runs, rows are appended to ``recording.f64`` (raw float64, columns in
+``columns.json``) every chunk, so a worker that is killed or crashes leaves a partial
+recording that is still read back (`read_recording`).
 """
 
 from __future__ import annotations
@@ -18,6 +21,8 @@ import traceback
 import uuid
 from pathlib import Path
 
+import numpy as np
+
 STATUSES = ("queued", "running", "done", "diverged", "failed", "cancelled")
 FINISHED = {"done", "diverged", "failed", "cancelled"}
 
@@ -28,9 +33,13 @@ def _write_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)  # atomic: a reader never sees half a status
 
 
+CHUNK = 0.05  # s of simulated time between two appends to the raw recording
+
+
 def run_job(run_dir: str, progress) -> None:
-    """The worker process: run the scenario in `run_dir`, save its recording, write the
-    outcome. Whatever happens, what was recorded is saved."""
+    """The worker process: run the scenario in `run_dir`, appending its recording as it
+    goes, then save it as Parquet and write the outcome. Whatever happens, what was
+    recorded is kept."""
     from flycore.plant import Divergence
     from flycore.scenario import validate
     from flycore.simulation import Simulation
@@ -43,7 +52,18 @@ def run_job(run_dir: str, progress) -> None:
         scenario = validate(json.loads((folder / "scenario.json").read_text()))
         sim = Simulation(scenario)
         duration = scenario.duration
-        sim.run(lambda t: setattr(progress, "value", t / duration))
+        (folder / "columns.json").write_text(json.dumps(sim.columns))
+        written = 0
+        with open(folder / "recording.f64", "ab") as raw:
+            while sim.t < duration - scenario.dt / 2:
+                try:
+                    sim.advance(min(CHUNK, duration - sim.t))
+                finally:
+                    rows = sim.recorder.rows_since(written)
+                    raw.write(rows.tobytes())
+                    raw.flush()
+                    written += rows.shape[0]
+                progress.value = sim.t / duration
         status.update(status="done", error=None)
     except Divergence as err:
         status.update(status="diverged", error=str(err))
@@ -53,11 +73,26 @@ def run_job(run_dir: str, progress) -> None:
     finally:
         if sim is not None:
             sim.recorder.save(folder / "recording.parquet")
+            (folder / "recording.f64").unlink(missing_ok=True)
             status["rows"] = len(sim.recorder)
             status["t"] = sim.t
         status.update(progress=progress.value, wall_time=time.time() - started,
                       finished=time.time())
         _write_json(folder / "status.json", status)
+
+
+def salvage(folder: Path) -> None:
+    """recording.parquet from the raw rows a worker appended before it died."""
+    from flycore.recorder import Recorder
+
+    raw, cols = folder / "recording.f64", folder / "columns.json"
+    if not (raw.exists() and cols.exists()):
+        return
+    columns = json.loads(cols.read_text())
+    data = np.fromfile(raw, dtype=np.float64)
+    whole = data.size // len(columns) * len(columns)  # a row cut by the kill is dropped
+    Recorder.from_array(columns, data[:whole].reshape(-1, len(columns))).save(
+        folder / "recording.parquet")
 
 
 class RunManager:
@@ -137,9 +172,13 @@ class RunManager:
         return [self.get(i) for i in sorted(ids, reverse=True)]
 
     def recording(self, run_id: str) -> Path:
-        """The run's Parquet recording (FileNotFoundError while it has none)."""
-        self.get(run_id)
-        path = self.root / run_id / "recording.parquet"
+        """The run's Parquet recording — for a run that was killed or crashed, made from
+        the rows it had appended (FileNotFoundError while it has none)."""
+        status = self.get(run_id)
+        folder = self.root / run_id
+        path = folder / "recording.parquet"
+        if not path.exists() and status["status"] in FINISHED:
+            salvage(folder)
         if not path.exists():
             raise FileNotFoundError(run_id)
         return path

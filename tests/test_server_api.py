@@ -343,3 +343,24 @@ def test_a_full_run_queue_answers_429_and_keeps_what_is_queued(server, tmp_path)
         assert all(r["status"] == "queued" for r in client.get("/runs").json())
     finally:
         stalled.close()
+
+
+def test_a_killed_worker_leaves_a_readable_partial_recording(server, client):
+    import os
+    import signal
+
+    _, _, runs, _ = server
+    run = client.post("/runs", json={"preset": "hover", "duration": 30.0}).json()
+    end = time.time() + 120
+    while client.get(f"/runs/{run['id']}").json()["progress"] < 0.01:  # ≥ 0.3 s simulated
+        assert time.time() < end
+        time.sleep(0.1)
+    os.kill(runs._running[run["id"]][0].pid, signal.SIGKILL)  # a crash, not a cancel
+    s = wait_for(client, run["id"])
+    assert s["status"] == "failed" and "-9" in s["error"], s
+    rec = csv_table(client.get(f"/runs/{run['id']}/recording").text)
+    print(f"killed at progress {s['progress']:.3f}: {len(rec['t'])} rows kept, "
+          f"t ≤ {rec['t'][-1]:.3f} s")
+    assert len(rec["t"]) > 100 and np.all(np.diff(rec["t"]) > 0)
+    again = client.post("/runs", json={"preset": "hover", "duration": 0.02}).json()
+    assert wait_for(client, again["id"])["status"] == "done"  # the next run works
