@@ -37,7 +37,11 @@ from .runs import RunManager
 from .session import CommandError, Session, scenario_error
 
 PATH_FIELDS = ("kinematics.table", "morphology.body_mesh")
-ERRORS = {404: {"model": sc.Error}, 409: {"model": sc.Error}, 422: {"model": sc.Error}}
+# Every status an endpoint can answer besides its success: 400 a body that is not JSON,
+# 401/403 access (server/access.py), 404 unknown name, 409 refused by the state, 413 body
+# too large, 422 bad value, 429 full queue, 503/504 the session process gone or silent.
+ERRORS = {code: {"model": sc.Error}
+          for code in (400, 401, 403, 404, 409, 413, 422, 429, 503, 504)}
 
 
 def _clean(x: float) -> float | None:

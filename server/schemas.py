@@ -9,7 +9,6 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from flycore.perturbations import MAX_TORQUE
-from flycore.wind import Vector
 
 MAX_ADVANCE = 60.0  # s of simulated time per POST /sim/advance (≈ 35 s of wall time)
 MAX_RUN_DURATION = 600.0  # s of simulated time per headless run
@@ -64,7 +63,10 @@ class SpeedRequest(_Request):
 
 
 class WindRequest(_Request):
-    steady: Vector = Field(description="steady wind (m/s, world frame)")
+    # A list, not the scenario's tuple: schemathesis mis-reads a tuple's `prefixItems`
+    # in a response schema. The scenario's own validation bounds each component.
+    steady: list[float] = Field(min_length=3, max_length=3,
+                                description="steady wind [x, y, z] (m/s, world frame)")
 
 
 class PerturbationRequest(_Request):
