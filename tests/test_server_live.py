@@ -3,76 +3,15 @@ ports, driven over HTTP — endpoints, the event stream, the REST example, a cle
 SIGTERM, and runs that outlive a restart."""
 
 import json
-import os
-import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import httpx
 import pytest
+from live_server import Server, alive, port_is_free
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def port_is_free(port: int) -> bool:
-    """Whether a new server could listen on the port (as uvicorn does, SO_REUSEADDR: the
-    closed connections' TIME_WAIT does not hold a port)."""
-    with socket.socket() as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
-def alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
-
-
-class Server:
-    def __init__(self, data: Path, *args: str):
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "flycore", "serve", *args, "--no-viewer", "--port",
-             str(self.port), "--data-dir", str(data)],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.api = httpx.Client(base_url=self.url, timeout=120)
-        end = time.time() + 120
-        while True:
-            assert self.proc.poll() is None, self.proc.stdout.read()
-            try:
-                if self.api.get("/health").status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            assert time.time() < end, "the server did not start"
-            time.sleep(0.2)
-
-    def children(self) -> list[int]:
-        out = subprocess.run(["pgrep", "-P", str(self.proc.pid)], capture_output=True,
-                             text=True).stdout
-        return [int(x) for x in out.split()]
-
-    def stop(self) -> tuple[int, str]:
-        self.api.close()
-        self.proc.send_signal(signal.SIGTERM)
-        out, _ = self.proc.communicate(timeout=60)
-        return self.proc.returncode, out
 
 
 @pytest.fixture(scope="module")
