@@ -78,6 +78,10 @@ def test_sigterm_stops_cleanly_and_runs_are_listed_after_a_restart(server, data)
     while api.get(f"/runs/{run['id']}").json()["status"] != "done":
         assert time.time() < end
         time.sleep(0.2)
+    going = api.post("/runs", json={"preset": "hover", "duration": 60.0}).json()
+    while api.get(f"/runs/{going['id']}").json()["progress"] < 0.005:  # 0.3 s simulated
+        assert time.time() < end
+        time.sleep(0.2)
     api.post("/sim/start")
     children = server.children()
     assert children  # the session process (and the run worker has finished)
@@ -94,8 +98,15 @@ def test_sigterm_stops_cleanly_and_runs_are_listed_after_a_restart(server, data)
     assert list((data / "session").glob("recording-*.parquet"))  # the live record, saved
     again = Server(data, "hover")
     try:
-        assert run["id"] in [r["id"] for r in again.api.get("/runs").json()]
+        listed = {r["id"]: r for r in again.api.get("/runs").json()}
+        assert listed[run["id"]]["status"] == "done"
         assert again.api.get(f"/runs/{run['id']}/recording").status_code == 200
+        # The run that was going when the server stopped: interrupted, its rows kept.
+        assert listed[going["id"]]["status"] == "failed"
+        assert "interrupted" in listed[going["id"]]["error"]
+        partial = again.api.get(f"/runs/{going['id']}/recording").text.splitlines()
+        print(f"interrupted run: {len(partial) - 1} rows kept")
+        assert len(partial) > 100
     finally:
         code, _ = again.stop()
     assert code == 0
