@@ -21,7 +21,10 @@ class Recorder:
         self.columns = list(columns)
         self.index = {c: i for i, c in enumerate(self.columns)}
         self.window = window
-        self._data = np.empty((window or 1024, len(self.columns)))
+        # A window is allocated and touched at once (NaN), so a live session's memory is
+        # what it will stay at, and growth after start means a leak.
+        self._data = (np.full((window, len(self.columns)), np.nan) if window
+                      else np.empty((1024, len(self.columns))))
         self._n = 0  # rows ever appended
         self._start = 0  # ring-buffer start (bounded mode)
 
