@@ -9,22 +9,30 @@ import time
 from flycore.scenario import load
 from flycore.simulation import Simulation
 
+from .stats import repeat, shown
 
-def real_time_factor(name: str, seconds: float = 0.5) -> dict:
-    """Simulated seconds per wall second of `seconds` of the preset (after warm-up)."""
+PRESETS = ("hover", "hover_halteres", "tunnel")
+
+
+def real_time_factor(name: str, seconds: float = 0.2, repeats: int = 5) -> dict:
+    """Simulated seconds per wall second of the preset: a warm-up chunk (numba cache
+    load, first frames), then `repeats` consecutive chunks of `seconds` each."""
     sim = Simulation(load(name))
-    sim.advance(0.01)  # numba cache load, first frames
-    t0 = time.perf_counter()
-    sim.advance(seconds)
-    wall = time.perf_counter() - t0
-    return {"real_time_factor": seconds / wall, "wall_s": wall, "simulated_s": seconds}
+
+    def sample() -> dict[str, float]:
+        t0 = time.perf_counter()
+        sim.advance(seconds)
+        return {"real_time_factor": seconds / (time.perf_counter() - t0)}
+
+    return repeat(sample, {"real_time_factor": "simulated s per wall s"}, repeats)[
+        "real_time_factor"]
 
 
-def bench_closed_loop(seconds: float = 0.5) -> dict:
-    return {f"{name}_real_time_factor": real_time_factor(name, seconds)["real_time_factor"]
-            for name in ("hover", "hover_halteres", "tunnel")}
+def bench_closed_loop(seconds: float = 0.2, repeats: int = 5) -> dict:
+    return {f"{name}_real_time_factor": real_time_factor(name, seconds, repeats)
+            for name in PRESETS}
 
 
 if __name__ == "__main__":
     for k, v in bench_closed_loop().items():
-        print(f"{k:28s} {v:.3g}")
+        print(f"{k:28s} {shown(v)}")

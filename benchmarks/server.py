@@ -25,10 +25,7 @@ import httpx
 from flycore.scenario import load
 from flycore.simulation import Simulation
 
-
-def spread(samples: list[float]) -> dict:
-    return {"median": statistics.median(samples), "min": min(samples), "max": max(samples),
-            "n": len(samples)}
+from .stats import constant, shown, summarise
 
 
 def _free_port() -> int:
@@ -104,12 +101,16 @@ def bench_server(repeats: int = 3, advance: float = 1.0, latency_requests: int =
             proc.terminate()
             proc.wait(60)
     q = statistics.quantiles(latency, n=100)
+    u = UNITS
     return {
-        "advance_served_rtf": spread(served_rtf), "advance_headless_rtf": spread(local_rtf),
-        "advance_ratio": spread(ratios),
-        "state_latency_p50_ms": q[49], "state_latency_p99_ms": q[98],
-        "state_requests": len(latency),
-        "session_rtf_alone": spread(alone), "session_rtf_beside_run": spread(beside),
+        "advance_served_rtf": summarise(served_rtf, u["advance_served_rtf"]),
+        "advance_headless_rtf": summarise(local_rtf, u["advance_headless_rtf"]),
+        "advance_ratio": summarise(ratios, u["advance_ratio"]),
+        "state_latency_p50_ms": constant(q[49], u["state_latency_p50_ms"]),
+        "state_latency_p99_ms": constant(q[98], u["state_latency_p99_ms"]),
+        "state_requests": constant(len(latency), u["state_requests"]),
+        "session_rtf_alone": summarise(alone, u["session_rtf_alone"]),
+        "session_rtf_beside_run": summarise(beside, u["session_rtf_beside_run"]),
     }
 
 
@@ -121,8 +122,4 @@ UNITS = {"advance_served_rtf": "× real time", "advance_headless_rtf": "× real 
 
 if __name__ == "__main__":
     for key, value in bench_server().items():
-        if isinstance(value, dict):
-            value = (f"median {value['median']:.3g} (min {value['min']:.3g}, "
-                     f"max {value['max']:.3g}, n {value['n']})")
-        print(f"{key:26s} {value if isinstance(value, str) else f'{value:.3g}'}  "
-              f"[{UNITS[key]}]")
+        print(f"{key:26s} {shown(value)}")

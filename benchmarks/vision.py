@@ -24,6 +24,8 @@ from flycore.eye import CompoundEye  # noqa: E402
 from flycore.motion_vision import Vision, VisionParams  # noqa: E402
 from flycore.scene import tunnel  # noqa: E402
 
+from .stats import constant, repeat, shown  # noqa: E402
+
 
 def _pose(k: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
     t = k * dt
@@ -34,26 +36,30 @@ def _pose(k: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
-def _best_of(fn, frames: int, repeats: int = 3) -> float:
-    """Median-free best-of timing (µs per call): the machine is shared and noisy."""
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for k in range(frames):
-            fn(k)
-        best = min(best, (time.perf_counter() - t0) / frames)
-    return best * 1e6
+UNITS = {"render_us": "µs", "optics_us": "µs", "motion_us": "µs", "stripe_us": "µs",
+         "step_us": "µs", "fps": "frames/s", "fps_core": "frames/s",
+         "optics_us_cutoff_1_5": "µs", "fps_core_cutoff_1_5": "frames/s"}
 
 
-def bench_vision(face_size: int = 64, frames: int = 2000) -> dict:
-    """Time each stage of the vision pathway; returns µs per frame and frames per second.
+def _per_call(fn, frames: int) -> float:
+    """µs per call of fn(k) over `frames` calls."""
+    t0 = time.perf_counter()
+    for k in range(frames):
+        fn(k)
+    return (time.perf_counter() - t0) / frames * 1e6
+
+
+def bench_vision(face_size: int = 64, frames: int = 500, repeats: int = 5) -> dict:
+    """Time each stage of the vision pathway; µs per frame and frames per second, each as
+    median, min, max over `repeats` runs of `frames` frames after a warm-up
+    (benchmarks.stats).
 
     Keys: ``render_us``, ``optics_us``, ``motion_us`` (photoreceptors + EMDs + wide field),
     ``stripe_us``, ``step_us`` (a whole :meth:`Vision.step`), ``fps`` (1e6/step_us),
-    ``fps_core`` (1e6 / (render + optics + motion), the compiled stages alone),
-    ``weight_nnz``, ``weight_runs``, ``face_size``; and for the 1.5 Δρ cut-off lever
-    ``optics_us_cutoff_1_5``, ``cutoff_1_5_max_error`` (largest RGB difference from the
-    default 2 Δρ map on the tunnel view) and ``fps_core_cutoff_1_5``.
+    ``fps_core`` (1e6 / (render + optics + motion), the compiled stages alone); for the
+    1.5 Δρ cut-off lever ``optics_us_cutoff_1_5`` and ``fps_core_cutoff_1_5``; and, not
+    timed, ``cutoff_1_5_max_error`` (largest RGB difference from the default 2 Δρ map on
+    the tunnel view), ``weight_nnz``, ``weight_runs``, ``face_size``.
     """
     vision = Vision(tunnel(), VisionParams(face_size=face_size))
     dt = vision.dt
@@ -66,70 +72,59 @@ def bench_vision(face_size: int = 64, frames: int = 2000) -> dict:
     rgb = np.empty((e.n_ommatidia, 3), dtype=np.float32)
     e.sample_planar_into(r.render_into(*poses[0], pixels), rgb)
     lum = rgb.mean(axis=1)
-
-    def render(k: int) -> None:
-        r.render_into(*poses[k], pixels)
-
-    def optics(k: int) -> None:
-        e.sample_planar_into(pixels, rgb)
-
-    def motion(k: int) -> None:
-        vision.wide_field(vision.emds.step(vision.photoreceptors.step(lum)))
-
-    def stripe(k: int) -> None:
-        vision.stripe.step(rgb, poses[k][1][2])
-
-    def step(k: int) -> None:
-        vision.step(*poses[k])
-
-    out = {name: _best_of(fn, frames) for name, fn in [
-        ("render_us", render), ("optics_us", optics), ("motion_us", motion),
-        ("stripe_us", stripe), ("step_us", step),
-    ]}  # fmt: skip
-    out["fps"] = 1e6 / out["step_us"]
-    out["fps_core"] = 1e6 / (out["render_us"] + out["optics_us"] + out["motion_us"])
-
     # Lever: a 1.5 Δρ cut-off (drops 2⁻⁹ ≈ 0.2 % of each Gaussian, rows renormalised).
     eye15 = CompoundEye(face_size, cutoff=1.5)
     rgb15 = np.empty_like(rgb)
-    r.render_into(*poses[0], pixels)
-    e.sample_planar_into(pixels, rgb)
-    out["optics_us_cutoff_1_5"] = _best_of(
-        lambda k: eye15.sample_planar_into(pixels, rgb15), frames
-    )
-    out["cutoff_1_5_max_error"] = float(np.abs(rgb15 - rgb).max())
-    out["fps_core_cutoff_1_5"] = 1e6 / (
-        out["render_us"] + out["optics_us_cutoff_1_5"] + out["motion_us"]
-    )
-    out["weight_nnz"] = int(e.weights.nnz)
-    out["weight_runs"] = e.n_runs
-    out["face_size"] = face_size
+    eye15.sample_planar_into(pixels, rgb15)
+    max_error = float(np.abs(rgb15 - rgb).max())
+
+    stages = {
+        "render_us": lambda k: r.render_into(*poses[k], pixels),
+        "optics_us": lambda k: e.sample_planar_into(pixels, rgb),
+        "motion_us": lambda k: vision.wide_field(
+            vision.emds.step(vision.photoreceptors.step(lum))),
+        "stripe_us": lambda k: vision.stripe.step(rgb, poses[k][1][2]),
+        "step_us": lambda k: vision.step(*poses[k]),
+        "optics_us_cutoff_1_5": lambda k: eye15.sample_planar_into(pixels, rgb15),
+    }
+
+    def sample() -> dict[str, float]:
+        out = {name: _per_call(fn, frames) for name, fn in stages.items()}
+        out["fps"] = 1e6 / out["step_us"]
+        out["fps_core"] = 1e6 / (out["render_us"] + out["optics_us"] + out["motion_us"])
+        out["fps_core_cutoff_1_5"] = 1e6 / (
+            out["render_us"] + out["optics_us_cutoff_1_5"] + out["motion_us"])
+        return out
+
+    out = repeat(sample, UNITS, repeats)
+    out["cutoff_1_5_max_error"] = constant(max_error, "RGB (0–1)")
+    out["weight_nnz"] = constant(int(e.weights.nnz), "non-zeros")
+    out["weight_runs"] = constant(e.n_runs, "pixel runs")
+    out["face_size"] = constant(face_size, "pixels per cube-face side")
     return out
 
 
 def main() -> None:
     face_size = int(sys.argv[1]) if len(sys.argv) > 1 else 64
-    frames = int(sys.argv[2]) if len(sys.argv) > 2 else 2000
+    frames = int(sys.argv[2]) if len(sys.argv) > 2 else 500
     res = bench_vision(face_size, frames)
-    print(f"vision pathway, tunnel scene, {face_size}² faces, one core, best of 3 × {frames}")
-    print(f"  weight map: {res['weight_nnz']} non-zeros in {res['weight_runs']} pixel runs")
-    print(f"  {'stage':<34}{'µs/frame':>10}")
+    print(f"vision pathway, tunnel scene, {face_size}² faces, one core, "
+          f"median (min–max) of 5 × {frames} frames")
+    print(f"  weight map: {shown(res['weight_nnz'])} in {shown(res['weight_runs'])}")
     rows = [
-        ("render (ray cast 6 faces)", res["render_us"]),
-        ("optics (weight map, RGB)", res["optics_us"]),
-        ("photoreceptors + EMDs + wide field", res["motion_us"]),
-        ("stripe detector", res["stripe_us"]),
-        ("Vision.step (all + Python glue)", res["step_us"]),
+        ("render (ray cast 6 faces)", "render_us"),
+        ("optics (weight map, RGB)", "optics_us"),
+        ("photoreceptors + EMDs + wide field", "motion_us"),
+        ("stripe detector", "stripe_us"),
+        ("Vision.step (all + Python glue)", "step_us"),
+        ("frames/s, whole step", "fps"),
+        ("frames/s, render + optics + motion", "fps_core"),
+        ("optics, cut-off 1.5 Δρ", "optics_us_cutoff_1_5"),
+        ("frames/s, cut-off 1.5 Δρ", "fps_core_cutoff_1_5"),
+        ("max RGB change, cut-off 1.5 Δρ", "cutoff_1_5_max_error"),
     ]
-    for name, us in rows:
-        print(f"  {name:<34}{us:>10.1f}")
-    print(f"  frames/s, whole step: {res['fps']:.0f}")
-    print(f"  frames/s, render + optics + photoreceptors + EMDs: {res['fps_core']:.0f}")
-    print(
-        f"  lever, cut-off 1.5 Δρ: optics {res['optics_us_cutoff_1_5']:.1f} µs, "
-        f"max RGB change {res['cutoff_1_5_max_error']:.1e}, "
-        f"{res['fps_core_cutoff_1_5']:.0f} frames/s (render + optics + motion)"
-    )
+    for name, key in rows:
+        print(f"  {name:<36}{shown(res[key])}")
 
 
 if __name__ == "__main__":

@@ -1,18 +1,28 @@
-"""The `flycore` command: run a scenario, inspect it, list presets, benchmark."""
+"""The `flycore` command: run a scenario, inspect it, list presets, benchmark.
+
+Every mistake in the input ends in one line on stderr that names the field or file, and
+exit status 2; a run that stops early (divergence, a failing controller) exits 3 and
+still writes what it recorded.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
 import re
 import sys
+import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from flycore import __version__
 from flycore import scenario as scn
+
+OUT_FORMATS = (".csv", ".parquet")
 
 
 def _load(args) -> scn.Scenario:
@@ -28,12 +38,62 @@ def _load(args) -> scn.Scenario:
     return scn.load(args.scenario, args.set or [], **fields)
 
 
+def check_output(path: Path) -> None:
+    """Make sure `path` can be written before anything is simulated: a known format, its
+    folder created if missing, and the file writable. Raises ScenarioError."""
+    if path.suffix not in OUT_FORMATS:
+        raise scn.ScenarioError(f"{path}: use a .csv or .parquet file name", "--out")
+    if path.is_dir():
+        raise scn.ScenarioError(f"{path} is a folder; give a file name such as "
+                                f"{path / 'run.csv'}", "--out")
+    blocking = next((p for p in path.parents if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise scn.ScenarioError(f"cannot write {path}: {blocking} is a file, not a folder",
+                                "--out")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        existed = path.exists()
+        with path.open("a"):
+            pass
+        if not existed:
+            path.unlink()
+    except OSError as err:
+        raise scn.ScenarioError(f"cannot write {path} ({err.strerror or err})", "--out") from None
+
+
+def _summary(sim, wall: float, out: Path | None) -> str:
+    """A few lines on what the run did, for a run whose series is not (only) in a file."""
+    rec = sim.recorder
+    lines = [f"{sim.scenario.name}: {sim.t:.3f} s simulated in {wall:.2f} s "
+             f"({sim.t / wall:.2f} × real time)" if wall > 0 else f"{sim.t:.3f} s simulated"]
+    if len(rec):
+        p = np.column_stack([rec["x"], rec["y"], rec["z"]])
+        last = rec.array()[-1]
+        col = rec.index
+        step = np.linalg.norm(np.diff(p, axis=0), axis=1).sum() if len(p) > 1 else 0.0
+        away = np.linalg.norm(p - p[0], axis=1)
+        speed = math.sqrt(sum(last[col[c]] ** 2 for c in ("vx", "vy", "vz")))
+        mm = [f"{round(1e3 * v, 1) + 0.0:+.1f}" for v in p[-1]]  # no "-0.0"
+        lines += [
+            f"  final position    x {mm[0]}, y {mm[1]}, z {mm[2]} mm "
+            f"({1e3 * away[-1]:.1f} mm from the start), speed {speed:.3f} m/s",
+            "  final attitude    roll {:+.1f}°, pitch {:+.1f}°, yaw {:+.1f}°".format(
+                *(round(math.degrees(last[col[c]]), 1) + 0.0 for c in ("roll", "pitch", "yaw"))),
+            f"  distance flown    {1e3 * step:.1f} mm; largest distance from the start "
+            f"{1e3 * away.max():.1f} mm",
+        ]
+    if out is None:
+        lines.append(f"  (not saved: add --out run.csv or --out run.parquet to keep the "
+                     f"{len(rec)} × {len(sim.columns)} time series)")
+    return "\n".join(lines)
+
+
 def cmd_run(args) -> int:
     from flycore.plant import Divergence
     from flycore.simulation import Simulation
 
-    if args.out and args.out.suffix not in (".csv", ".parquet"):
-        raise scn.ScenarioError(f"--out {args.out}: use a .csv or .parquet file name")
+    if args.out:
+        check_output(args.out)
     scenario = _load(args)
     sim = Simulation(scenario)
     bar = None
@@ -47,19 +107,38 @@ def cmd_run(args) -> int:
         bar.update(t - bar.n)
 
     status = 0
+    t0 = time.perf_counter()
     try:
         sim.run(progress if bar else None)
-    except Divergence as err:
-        print(f"error: {err}", file=sys.stderr)
-        status = 3
+    except Divergence as err:  # also a failing controller (ControllerError)
+        message, status = f"error: {err}", 3
+    except KeyboardInterrupt:
+        message, status = f"interrupted at t = {sim.t:.4f} s", 130
     finally:
         if bar:
             bar.close()
+    wall = time.perf_counter() - t0
+    if status:
+        print(message, file=sys.stderr)
     if args.out:
-        rows = sim.recorder.save(args.out)
-        print(f"wrote {rows} rows × {len(sim.columns)} columns to {args.out}",
+        try:
+            rows = sim.recorder.save(args.out)
+        except OSError as err:
+            raise scn.ScenarioError(f"cannot write {args.out} ({err.strerror or err})",
+                                    "--out") from None
+        print(f"wrote {rows} rows × {len(sim.recorder.kept_columns())} columns to {args.out}",
               file=sys.stderr)
+    print(_summary(sim, wall, args.out))
     return status
+
+
+# `flycore info` keys: unit, and what each is (documented in docs/conventions.md).
+INFO_UNITS = {
+    "scenario": "", "body_mass": "kg", "wing_masses": "kg", "total_mass": "kg",
+    "weight": "N", "wing_length": "m", "mean_chord": "m", "wing_area": "m²",
+    "wingbeat_frequency": "Hz", "time_step": "s", "steps_per_wingbeat": "count",
+    "body_inertia_diagonal": "kg·m²", "body_motion": "",
+}
 
 
 def cmd_info(args) -> int:
@@ -83,21 +162,33 @@ def cmd_info(args) -> int:
         "body_motion": scenario.body_motion.kind,
     }
     if args.json:
-        print(json.dumps(info, indent=2))
-    else:
-        units = {"mass": "kg", "weight": "N", "length": "m", "chord": "m", "area": "m²",
-                 "frequency": "Hz", "step": "s", "inertia": "kg·m²"}
-        for k, v in info.items():
-            unit = next((u for key, u in units.items() if key in k), "")
-            print(f"{k:24s} {v} {unit}")
+        print(json.dumps({**info, "units": INFO_UNITS}, indent=2, ensure_ascii=False))
+        return 0
+
+    def shown(v) -> str:
+        if isinstance(v, list):
+            return ", ".join(shown(x) for x in v)
+        if isinstance(v, float):
+            return f"{v:.0f}" if v.is_integer() and abs(v) < 1e6 else f"{v:.4g}"
+        return str(v)
+
+    for k, v in info.items():
+        unit = "" if INFO_UNITS[k] == "count" else INFO_UNITS[k]
+        print(f"{k:24s} {shown(v)} {unit}".rstrip())
     return 0
+
+
+PRESET_LINE = 100  # characters, name included
 
 
 def cmd_presets(args) -> int:
     for name, path in sorted(scn.preset_paths().items()):
-        data = yaml.safe_load(path.read_text()) or {}
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
         text = " ".join(str(data.get("description", "")).split())
         first = re.split(r"(?<!Eqs)(?<!Eq)(?<!Fig)\. ", text)[0].rstrip(".")  # a sentence
+        room = PRESET_LINE - 25
+        if len(first) > room:
+            first = first[: room - 1].rsplit(" ", 1)[0].rstrip(",;:(") + "…"
         print(f"{name:24s} {first}")
     return 0
 
@@ -107,6 +198,11 @@ def cmd_figures(args) -> int:
 
     from flycore.figures import SPEEDS, make_figures
 
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise scn.ScenarioError(f"cannot make the folder {args.out} "
+                                f"({err.strerror or err})", "--out") from None
     with tqdm(total=4 + len(SPEEDS), unit="run", disable=not sys.stderr.isatty()) as bar:
         paths = make_figures(args.out, progress=bar.update)
     for p in paths:
@@ -115,31 +211,16 @@ def cmd_figures(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from flycore.benchmarks.plant import bench_plant, convergence
+    from flycore.benchmarks.report import print_table, run_benchmarks
 
-    results = {"plant": bench_plant()}
-    if args.convergence:
-        results["convergence"] = convergence()
-    from flycore.benchmarks.closed_loop import bench_closed_loop
-    from flycore.benchmarks.halteres import bench_halteres
-    from flycore.benchmarks.vision import bench_vision
-
-    results["halteres"] = bench_halteres()
-    results["vision"] = bench_vision()
-    results["closed_loop"] = bench_closed_loop()
-    if not args.no_server:
-        from flycore.benchmarks.server import bench_server
-
-        results["server"] = bench_server()
+    if args.repeats < 1:
+        raise scn.ScenarioError(f"must be at least 1 (got {args.repeats})", "--repeats")
+    results = run_benchmarks(repeats=args.repeats, convergence=args.convergence,
+                             server=not args.no_server)
     if args.json:
         print(json.dumps(results, indent=2, default=float))
     else:
-        for group, figures in results.items():
-            print(group)
-            for k, v in figures.items():
-                if isinstance(v, float):
-                    v = f"{v:.4g}" if math.isfinite(v) else str(v)
-                print(f"  {k:32s} {v}")
+        print_table(results)
     return 0
 
 
@@ -152,44 +233,74 @@ def cmd_serve(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="flycore", description=__doc__)
+    parser = argparse.ArgumentParser(prog="flycore", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"flycore {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     def scenario_args(p, positional_default="hover"):
         p.add_argument("scenario", nargs="?", default=positional_default,
-                       help="preset name (see `flycore presets`) or YAML file")
+                       help="preset name (see `flycore presets`) or YAML file "
+                            "(default: %(default)s)")
         p.add_argument("--set", action="append", metavar="PATH=VALUE",
-                       help="override a scenario field, value parsed as YAML (repeatable)")
-        p.add_argument("--tethered", action="store_true", help="hold the body fixed")
+                       help="override a scenario field, value parsed as YAML, e.g. "
+                            "--set controller.forward_velocity.setpoint=0.3 (repeatable; "
+                            "default: none)")
+        p.add_argument("--tethered", action="store_true",
+                       help="hold the body fixed (default: as the scenario says)")
 
-    p = sub.add_parser("run", help="run a scenario and record its time series")
+    p = sub.add_parser("run", help="run a scenario and record its time series",
+                       description="Run a scenario; print a summary and, with --out, write "
+                                   "its time series (columns: README).")
     scenario_args(p)
-    p.add_argument("--duration", type=float, help="simulated seconds")
-    p.add_argument("--out", type=Path, help="output file (.csv or .parquet)")
-    p.add_argument("--interval", type=float, help="sampling interval (s), default 0.5 ms")
-    p.add_argument("--seed", type=int)
+    p.add_argument("--duration", type=float, metavar="SECONDS",
+                   help="simulated seconds (default: the scenario's duration)")
+    p.add_argument("--out", type=Path, metavar="FILE",
+                   help="write the time series to FILE, .csv or .parquet; its folder is "
+                        "created (default: write nothing, print the summary only)")
+    p.add_argument("--interval", type=float, metavar="SECONDS",
+                   help="sampling interval of the recording, a multiple of dt "
+                        "(default: the scenario's record.interval, 0.0005 s)")
+    p.add_argument("--seed", type=int,
+                   help="random seed of the scenario (default: the scenario's seed, 0)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                   help="progress bar (default: when stderr is a terminal)")
+                   help="show a progress bar (default: when stderr is a terminal)")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("info", help="derived quantities of a scenario (masses, sizes, rates)")
+    p = sub.add_parser("info", help="derived quantities of a scenario (masses, sizes, rates)",
+                       description="Masses, weight, sizes and rates of a scenario's fly, SI "
+                                   "units (keys: docs/conventions.md).")
     scenario_args(p)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true",
+                   help="one JSON object, with a 'units' entry per key (default: a table)")
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("presets", help="list the preset scenarios")
+    p = sub.add_parser("presets", help="list the preset scenarios, one line each",
+                       description="The preset scenarios, one line each.")
     p.set_defaults(func=cmd_presets)
 
-    p = sub.add_parser("figures", help="reproduce the paper's Figures 10–13 as PNG")
-    p.add_argument("--out", type=Path, default=Path("figures"), help="output directory")
+    p = sub.add_parser("figures", help="reproduce the paper's Figures 10–13 as PNG",
+                       description="Simulate and draw the paper's Figs. 10–13 and the body "
+                                   "angle against speed.")
+    p.add_argument("--out", type=Path, default=Path("figures"), metavar="DIR",
+                   help="output folder, created if missing (default: %(default)s)")
     p.set_defaults(func=cmd_figures)
 
-    p = sub.add_parser("bench", help="benchmark figures (docs/benchmarks.md)")
-    p.add_argument("--json", action="store_true", help="one JSON object")
-    p.add_argument("--convergence", action="store_true", help="also the dt/element study")
+    p = sub.add_parser("bench", help="benchmark figures (docs/benchmarks.md)",
+                       description="Time the plant, halteres, vision and closed loop; each "
+                                   "figure is the median of repeats after a warm-up, with "
+                                   "min and max.")
+    p.add_argument("--json", action="store_true",
+                   help="one JSON object with each key's unit (default: a table)")
+    p.add_argument("--repeats", type=int, default=5, metavar="N",
+                   help="timed repeats of each measurement after one warm-up "
+                        "(default: %(default)s)")
+    p.add_argument("--convergence", action="store_true",
+                   help="also the time-step and blade-element convergence study "
+                        "(default: off)")
     p.add_argument("--no-server", action="store_true",
-                   help="skip the server's benchmark (it starts a `flycore serve`)")
+                   help="skip the server's benchmark, which starts a `flycore serve` "
+                        "(default: run it)")
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("serve", help="the server: REST API, browser viewer, live session",
@@ -212,10 +323,16 @@ def main(argv: list[str] | None = None) -> int:
 
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handler below
+        return status
     except scn.ScenarioError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `flycore presets | head`: the reader left, say nothing
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":

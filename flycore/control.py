@@ -24,7 +24,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from flycore.kinematics import ModeCommands
-from flycore.signals import SetPoint, evaluate
+from flycore.signals import bounded, evaluate
 
 Gain = float
 
@@ -33,8 +33,16 @@ class _Config(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
 
 
-def _gain(default: float, unit: str, bound: float = 1e4, **kw) -> float:
+def _gain(default: float, unit: str, bound: float, **kw) -> float:
     return Field(default, ge=-bound, le=bound, allow_inf_nan=False, description=unit, **kw)
+
+
+# Ranges of the set-points (docs/conventions.md, "Ranges"): beyond them no fruit fly
+# flies, and the mode limits could not follow. Gains are bounded at ~30-100x the largest
+# value any preset uses: bounds that catch unit slips, not stability limits.
+RateSetPoint = bounded(-50.0, 50.0, "rad/s")
+VelocitySetPoint = bounded(-2.0, 2.0, "m/s")
+AltitudeSetPoint = bounded(-10.0, 10.0, "m")
 
 
 # --- configs (scenario keys controller.<name>.<parameter>) ------------------------
@@ -51,19 +59,19 @@ class AngularRateConfig(_Config):
     """
 
     enabled: bool = True
-    gain_pitch: Gain = _gain(0.004, "G_p (rad per rad/s)")
-    gain_yaw: Gain = _gain(-0.004, "G_y (rad per rad/s)")
-    gain_roll: Gain = _gain(-0.001, "G_r (rad per rad/s)")
-    integral_pitch: Gain = _gain(0.0, "rad per rad")
-    integral_yaw: Gain = _gain(0.0, "rad per rad")
-    integral_roll: Gain = _gain(0.0, "rad per rad")
+    gain_pitch: Gain = _gain(0.004, "G_p (rad per rad/s)", 1.0)
+    gain_yaw: Gain = _gain(-0.004, "G_y (rad per rad/s)", 1.0)
+    gain_roll: Gain = _gain(-0.001, "G_r (rad per rad/s)", 1.0)
+    integral_pitch: Gain = _gain(0.0, "(rad per rad)", 100.0)
+    integral_yaw: Gain = _gain(0.0, "(rad per rad)", 100.0)
+    integral_roll: Gain = _gain(0.0, "(rad per rad)", 100.0)
     # (Δφ_LR, Δη) = mixing · (yaw command, roll command). The identity is the paper's law.
     # With the stroke plane tilted from the body axes each mode torques both roll and yaw
     # (docs/conventions.md); the inverse of the measured map decouples them.
     mixing: tuple[tuple[float, float], tuple[float, float]] = ((1.0, 0.0), (0.0, 1.0))
-    setpoint_pitch_rate: SetPoint = 0.0
-    setpoint_yaw_rate: SetPoint = 0.0
-    setpoint_roll_rate: SetPoint = 0.0
+    setpoint_pitch_rate: RateSetPoint = 0.0
+    setpoint_yaw_rate: RateSetPoint = 0.0
+    setpoint_roll_rate: RateSetPoint = 0.0
 
 
 class VelocityConfig(_Config):
@@ -75,10 +83,10 @@ class VelocityConfig(_Config):
     """
 
     enabled: bool = False
-    gain_p: Gain = _gain(0.0, "G_{f,0} (rad/s per m/s)")
-    gain_d: Gain = _gain(0.0, "G_{f,1} (rad per m/s)")
-    gain_i: Gain = _gain(0.0, "rad/s per m")
-    setpoint: SetPoint = 0.0
+    gain_p: Gain = _gain(0.0, "G_{f,0} (rad/s per m/s)", 1e3)
+    gain_d: Gain = _gain(0.0, "G_{f,1} (rad per m/s)", 1e2)
+    gain_i: Gain = _gain(0.0, "(rad/s per m)", 1e4)
+    setpoint: VelocitySetPoint = 0.0
     # The rate set-point it drives. The paper steers lateral velocity through yaw; in
     # forward flight a yaw turns the heading but not the velocity, and banking (roll)
     # is what redirects it — `roll` makes that choice available.
@@ -90,13 +98,25 @@ class ThrottleConfig(_Config):
     """Eqs. 33–36: Δf and Δφ from a PI (vertical velocity) or PD (altitude) law."""
 
     enabled: bool = False
-    gain_frequency_p: Gain = _gain(0.0, "G_{f,0} (Hz per unit error)")
-    gain_frequency_i: Gain = _gain(0.0, "G_{f,1} (Hz per unit error·s), vertical velocity")
-    gain_frequency_d: Gain = _gain(0.0, "G_{f,1} (Hz per unit error/s), altitude")
-    gain_amplitude_p: Gain = _gain(0.0, "G_{φ,0} (rad per unit error)")
-    gain_amplitude_i: Gain = _gain(0.0, "G_{φ,1} (rad per unit error·s)")
-    gain_amplitude_d: Gain = _gain(0.0, "G_{φ,1} (rad per unit error/s)")
-    setpoint: SetPoint = 0.0
+    gain_frequency_p: Gain = _gain(0.0, "G_{f,0} (Hz per unit error)", 1e5)
+    gain_frequency_i: Gain = _gain(0.0, "G_{f,1}, vertical velocity (Hz per unit error·s)", 1e6)
+    gain_frequency_d: Gain = _gain(0.0, "G_{f,1}, altitude (Hz per unit error/s)", 1e4)
+    gain_amplitude_p: Gain = _gain(0.0, "G_{φ,0} (rad per unit error)", 1e3)
+    gain_amplitude_i: Gain = _gain(0.0, "G_{φ,1} (rad per unit error·s)", 1e4)
+    gain_amplitude_d: Gain = _gain(0.0, "G_{φ,1} (rad per unit error/s)", 1e2)
+    setpoint: AltitudeSetPoint = 0.0
+
+
+class VerticalVelocityConfig(ThrottleConfig):
+    """Eqs. 33–34: the throttle on the vertical velocity (m/s)."""
+
+    setpoint: VelocitySetPoint = 0.0
+
+
+class AltitudeConfig(ThrottleConfig):
+    """Eqs. 35–36: the throttle on the altitude (m, world z)."""
+
+    setpoint: AltitudeSetPoint = 0.0
 
 
 class TunnelConfig(_Config):
@@ -116,7 +136,7 @@ class TunnelConfig(_Config):
     """
 
     enabled: bool = False
-    gain: Gain = _gain(0.0, "G_WFI (rad/s per unit WFI)", bound=1e9)
+    gain: Gain = _gain(0.0, "G_WFI (rad/s per unit WFI)", 1e4)
     angle_threshold: float = Field(0.35, gt=0, le=math.pi / 2, description="σ threshold (rad)")
     rotation_gain: float = Field(0.0, ge=-1e6, le=1e6, allow_inf_nan=False,
                                  description="WFI per rad/s of yaw")
@@ -154,8 +174,8 @@ class ControllerConfig(_Config):
     angular_rate: AngularRateConfig = Field(default_factory=AngularRateConfig)
     forward_velocity: VelocityConfig = Field(default_factory=VelocityConfig)
     lateral_velocity: VelocityConfig = Field(default_factory=VelocityConfig)
-    vertical_velocity: ThrottleConfig = Field(default_factory=ThrottleConfig)
-    altitude: ThrottleConfig = Field(default_factory=ThrottleConfig)
+    vertical_velocity: VerticalVelocityConfig = Field(default_factory=VerticalVelocityConfig)
+    altitude: AltitudeConfig = Field(default_factory=AltitudeConfig)
     tunnel: TunnelConfig = Field(default_factory=TunnelConfig)
 
 

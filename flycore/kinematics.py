@@ -57,29 +57,104 @@ def fourier_samples(coeffs: dict, n: int = SPLINE_KNOTS) -> np.ndarray:
     return out
 
 
-def table_samples(path: str | Path, columns: list[str]) -> np.ndarray:
+COLUMN_NAMES = (*ANGLES, "skip")  # a table column: an angle (or -angle to flip it), or skip
+DEFAULT_COLUMNS = ("stroke", "rotation", "deviation")  # fmech's digitised files
+MIN_TABLE_ROWS = 8
+
+
+class TableError(ValueError):
+    """A kinematics table that cannot be read; the message names the file, line and column."""
+
+
+def _number(text: str) -> float | None:
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+def check_columns(columns: list[str]) -> list[str]:
+    """Column names: each of stroke, deviation, rotation once (``-name`` flips its sign),
+    any number of ``skip``."""
+    for c in columns:
+        if c.lstrip("-") not in COLUMN_NAMES or c.startswith("-skip"):
+            raise TableError(f"column {c!r} is not one of {', '.join(COLUMN_NAMES)} "
+                             "(or -stroke, -deviation, -rotation)")
+    for angle in ANGLES:
+        n = sum(c.lstrip("-") == angle for c in columns)
+        if n != 1:
+            raise TableError(f"{'no' if n == 0 else 'more than one'} {angle!r} column in "
+                             f"{columns}; name each angle once")
+    return list(columns)
+
+
+def read_table(path: str | Path) -> tuple[list[str] | None, np.ndarray]:
+    """Parse a wingbeat table (format: docs/conventions.md, "Kinematics tables").
+
+    Whitespace- or comma-separated numbers, one row per sample; ``#`` starts a comment;
+    an optional first row of column names. Returns (header or None, (N, columns) values).
+    Raises TableError naming the file, line and column of the first problem.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise TableError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise TableError(f"{path}: cannot read ({err})") from None
+    header, rows, width = None, [], None
+    for number, line in enumerate(text.splitlines(), start=1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        cells = [c.strip() for c in (line.split(",") if "," in line else line.split())]
+        values = [_number(c) for c in cells]
+        if header is None and not rows and all(v is None for v in values):
+            header = cells
+            width = len(cells)
+            continue
+        if width is None:
+            width = len(cells)
+        if len(cells) != width:
+            raise TableError(f"{path}, line {number}: {len(cells)} columns, expected {width} "
+                             "like the first row")
+        for col, (cell, v) in enumerate(zip(cells, values, strict=True), start=1):
+            if v is None:
+                raise TableError(f"{path}, line {number}, column {col}: {cell!r} is not a "
+                                 "number (angles in degrees)")
+            if not np.isfinite(v):
+                raise TableError(f"{path}, line {number}, column {col}: {cell}; every value "
+                                 "must be a finite angle in degrees")
+        rows.append(values)
+    if len(rows) < MIN_TABLE_ROWS:
+        raise TableError(f"{path}: {len(rows)} rows of numbers; one wingbeat needs at least "
+                         f"{MIN_TABLE_ROWS}")
+    return header, np.array(rows, dtype=float)
+
+
+def table_samples(path: str | Path, columns: list[str] | None = None) -> np.ndarray:
     """Read one digitised wingbeat (N rows, degrees); returns (3, N) radians.
 
     ``columns`` names each file column: ``stroke``, ``deviation``, ``rotation`` (each
-    once), ``-name`` to flip its sign, or ``skip``.
+    once), ``-name`` to flip its sign, or ``skip``; None takes the file's header row, or
+    DEFAULT_COLUMNS when it has none.
     """
-    data = np.atleast_2d(np.loadtxt(path, dtype=float))
+    header, data = read_table(path)
+    if columns is None and header is not None:
+        try:
+            columns = check_columns(header)
+        except TableError as err:
+            raise TableError(f"{path}, header row: {err}") from None
+    columns = check_columns(columns or list(DEFAULT_COLUMNS))
     if data.shape[1] != len(columns):
-        raise ValueError(
-            f"kinematics.columns names {len(columns)} columns but {path} has {data.shape[1]}"
-        )
-    out = np.full((3, data.shape[0]), np.nan)
+        raise TableError(f"{path}: {data.shape[1]} columns, but kinematics.columns names "
+                         f"{len(columns)} ({' '.join(columns)})")
+    out = np.empty((3, data.shape[0]))
     for col, name in enumerate(columns):
-        sign = -1.0 if name.startswith("-") else 1.0
         key = name.lstrip("-")
-        if key == "skip":
-            continue
-        out[ANGLES.index(key)] = sign * np.radians(data[:, col])
-    missing = [ANGLES[i] for i in range(3) if np.isnan(out[i]).all()]
-    if missing:
-        raise ValueError(f"kinematics.columns lacks {missing}")
-    if not np.isfinite(out).all():
-        raise ValueError(f"{path} contains non-finite values")
+        if key != "skip":
+            out[ANGLES.index(key)] = (-1.0 if name.startswith("-") else 1.0) * np.radians(
+                data[:, col])
     return out
 
 
@@ -114,7 +189,7 @@ class Baseline:
         return cls.from_samples(fourier_samples(coeffs))
 
     @classmethod
-    def from_table(cls, path: str | Path, columns: list[str]) -> Baseline:
+    def from_table(cls, path: str | Path, columns: list[str] | None = None) -> Baseline:
         return cls.from_samples(table_samples(path, columns))
 
     def __call__(self, phase: np.ndarray | float) -> np.ndarray:

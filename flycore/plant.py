@@ -137,7 +137,8 @@ def plant_kernel(
     q, dq, t, dt, clock, modes, coeffs, scal, coef, geom, hinges, prev_speed, wind_table,
     pulses, cmd, out, forces, points,
 ):
-    """One plant step's arithmetic. Returns 0, or 1 if the state is non-finite.
+    """One plant step's arithmetic. Returns 0; 1 if the state is non-finite, 2 if the
+    commands it computed are (the step is then not taken).
 
     q, dq : DART positions and velocities ([log R_body, p_body, wings' log R_rel] and
         [ω_body world, v_body world, wings' ω_rel in the wing frame])
@@ -231,6 +232,9 @@ def plant_kernel(
         out[15 + i] += a * (p_body[i] - out[15 + i])
     clock[0] = phase_next
     clock[1] = dt
+    for i in range(cmd.shape[0]):  # DART warns on (and ignores) a non-finite command
+        if not math.isfinite(cmd[i]):
+            return 2
     return 0
 
 
@@ -426,8 +430,10 @@ class Plant:
     def _divergence_message(self, q: np.ndarray, dq: np.ndarray) -> str:
         bad = [i for i in range(len(q)) if not (np.isfinite(q[i]) and np.isfinite(dq[i]))]
         names = [self.skel.getDof(i).getName() for i in bad]
-        return (f"simulation diverged at t = {self.t:.6f} s (step {self.steps}): non-finite "
-                f"state in {names}; last aerodynamic force {self.out[OUT_FORCE]} N")
+        what = (f"non-finite state in {names}" if names else
+                "non-finite aerodynamic wrench or wing command")
+        return (f"simulation diverged at t = {self.t:.6f} s (step {self.steps}): {what}; "
+                f"last aerodynamic force {self.out[OUT_FORCE]} N")
 
     # --- observation -----------------------------------------------------------------
     @property

@@ -72,21 +72,39 @@ class Recorder:
         """Forget rows appended after the first n (to restore a snapshot)."""
         self._n = min(self._n, n)
 
+    def kept_columns(self, data: np.ndarray | None = None) -> list[str]:
+        """The columns a file gets: those with a value in at least one row (of `data`,
+        default every kept row). A column that is NaN throughout belongs to a block the
+        scenario lacks or leaves off (a stripe detector without a stripe, a disabled
+        control loop) and is left out."""
+        a = self.array() if data is None else data
+        if not len(a):
+            return list(self.columns)
+        has = ~np.isnan(a).all(axis=0)
+        return [c for c, keep in zip(self.columns, has, strict=True) if keep]
+
     def save(self, path: str | Path, since: float | None = None) -> int:
         """Write CSV (``.csv``) or Parquet (``.parquet``), chosen by the extension; only the
-        rows from time `since` (s, column ``t``) on when given. Returns the rows written."""
+        rows from time `since` (s, column ``t``) on when given. Returns the rows written.
+
+        Columns that are NaN in every written row are left out (`kept_columns`); −0 is
+        written as 0. Raises ValueError for another extension.
+        """
         path = Path(path)
+        if path.suffix not in (".csv", ".parquet"):
+            raise ValueError(f"{path}: unknown format {path.suffix or '(no extension)'!r}; "
+                             "Recorder.save writes .csv or .parquet")
         data = self.array()
         if since is not None:
             data = data[data[:, self.index["t"]] >= since]
+        columns = self.kept_columns(data)
+        a = data[:, [self.index[c] for c in columns]] + 0.0  # −0.0 + 0.0 = 0.0
         if path.suffix == ".csv":
-            np.savetxt(path, data, delimiter=",", header=",".join(self.columns),
-                       comments="", fmt="%.10g")
-        elif path.suffix == ".parquet":
+            np.savetxt(path, a, delimiter=",", header=",".join(columns), comments="",
+                       fmt="%.10g")
+        else:
             import pyarrow as pa
             import pyarrow.parquet as pq
 
-            pq.write_table(pa.table({c: data[:, i] for i, c in enumerate(self.columns)}), path)
-        else:
-            raise ValueError(f"--out {path}: use a .csv or .parquet file name")
+            pq.write_table(pa.table({c: a[:, i] for i, c in enumerate(columns)}), path)
         return data.shape[0]

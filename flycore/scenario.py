@@ -1,24 +1,36 @@
 """The scenario: one experiment as plain data (YAML/JSON), validated by pydantic.
 
 Every block's parameters live here with their units and sources, so a scenario file,
-`--set dotted.path=value` and (later) the REST API all address the same fields.
+`--set dotted.path=value` and the REST API all address the same fields.
 Angles meant for people carry a ``_deg`` suffix and are converted where they are used;
 everything else is SI.
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
+from flycore import error_messages
 from flycore.aero import BodyAeroParams, WingAeroParams
 from flycore.control import ControllerConfig
 from flycore.halteres import HaltereParams
+from flycore.kinematics import TableError, check_columns, table_samples
 from flycore.motion_vision import VisionParams
 from flycore.perturbations import TorquePulse
 from flycore.scene import Scene
@@ -106,27 +118,68 @@ class Limits(_Strict):
         return out
 
 
+class FourierSeries(_Strict):
+    """One angle's Fourier series over the wingbeat phase (degrees)."""
+
+    mean: float = 0.0
+    cos: list[float] = Field(default_factory=list, max_length=64)
+    sin: list[float] = Field(default_factory=list, max_length=64)
+
+
+_FOURIER_TYPE = dict[Literal["stroke", "deviation", "rotation"], FourierSeries]
+_FOURIER = TypeAdapter(_FOURIER_TYPE)
+
+
 class KinematicsConfig(_Strict):
     # 200 Hz: the wingbeat of the paper's authors' code (fmech; flybody uses 218 Hz). With
     # our body and wings it makes the tethered cycle-mean lift ≈ the weight (docs/plant.md).
     frequency: float = Field(200.0, gt=1, le=2000, description="baseline wingbeat frequency (Hz)")
-    table: str | None = Field(None, description="digitised wingbeat file (degrees), or None")
-    columns: list[str] = Field(
-        ["stroke", "rotation", "deviation"],
-        description="column order of the table: stroke, deviation, rotation, -name, skip",
-    )
+    columns: list[str] | None = Field(
+        None, description="the table's columns: stroke, deviation, rotation (each once), "
+                          "-name (sign flipped), skip; None: the table's header row, or "
+                          "stroke rotation deviation")
+    table: str | None = Field(
+        None, description="digitised wingbeat file (degrees; format: docs/conventions.md), "
+                          "or None")
     fourier: dict[str, dict[str, Any]] | None = Field(
         None, description="{stroke|deviation|rotation: {mean, cos: [...], sin: [...]}} in degrees"
     )
     limits: Limits = Field(default_factory=Limits)
 
-    @model_validator(mode="after")
-    def _columns(self) -> KinematicsConfig:
-        allowed = {"stroke", "deviation", "rotation", "skip"}
-        for c in self.columns:
-            if c.lstrip("-") not in allowed:
-                raise ValueError(f"columns: {c!r} is not one of {sorted(allowed)} (or -name)")
-        return self
+    @field_validator("columns")
+    @classmethod
+    def _columns(cls, columns: list[str] | None) -> list[str] | None:
+        try:
+            return None if columns is None else check_columns(columns)
+        except TableError as err:
+            raise ValueError(str(err)) from None
+
+    @field_validator("fourier")
+    @classmethod
+    def _fourier(cls, fourier: dict | None) -> dict | None:
+        if fourier is None:
+            return None
+        try:
+            series = _FOURIER.validate_python(fourier)
+        except ValidationError as err:
+            field, detail = problems_of(err, root=_FOURIER_TYPE)[0]
+            raise ValueError(f"{field}: {detail}" if field else detail) from None
+        missing = [a for a in ("stroke", "deviation", "rotation") if a not in series]
+        if missing:
+            raise ValueError(f"needs a series for each of stroke, deviation, rotation "
+                             f"(missing: {', '.join(missing)})")
+        return {k: v.model_dump() for k, v in series.items()}
+
+    @field_validator("table")
+    @classmethod
+    def _table(cls, table: str | None, info: ValidationInfo) -> str | None:
+        """Read the table now, so a bad file is an error of the scenario, not of a run."""
+        if table is not None and "columns" in info.data:
+            try:
+                table_samples(table, info.data["columns"])
+            except TableError as err:
+                raise ValueError(str(err)) from None
+        return table
 
 
 class AeroConfig(_Strict):
@@ -239,23 +292,50 @@ class Scenario(_Strict):
 
 
 class ScenarioError(ValueError):
-    """A scenario that does not validate; the message names each bad field."""
+    """A scenario that does not validate, in one line that names the bad field.
+
+    Attributes
+    ----------
+    field : dotted path of the (first) failing field, e.g. ``controller.angular_rate.gain_pitch``;
+        None for an error of the whole document (a file that does not parse)
+    detail : what is wrong with it, without the field and source
+    source : the file or preset the scenario came from, when known
+    problems : every (field, detail) pair found, first one first
+    """
+
+    def __init__(self, detail: str, field: str | None = None, source: str | None = None,
+                 problems: list[tuple[str | None, str]] | None = None):
+        self.field, self.detail, self.source = field, detail, source
+        self.problems = problems or [(field, detail)]
+        super().__init__(format_error(self.problems, source))
 
 
-def _format(err: ValidationError) -> str:
-    lines = []
-    for e in err.errors():
-        loc = ".".join(str(x) for x in e["loc"]) or "(root)"
-        lines.append(f"{loc}: {e['msg']} (got {e.get('input')!r})")
-    return "invalid scenario:\n  " + "\n  ".join(lines)
+def format_error(problems: list[tuple[str | None, str]], source: str | None = None) -> str:
+    """The one-line text of every scenario error: ``source: field: detail; field: detail``.
+
+    The CLI prints it after ``error:``; the server returns the same text (and
+    `ScenarioError.field`) in its 422 bodies.
+    """
+    parts = [f"{f}: {d}" if f else d for f, d in problems]
+    text = "; ".join(parts)
+    return f"{source}: {text}" if source else text
 
 
-def validate(data: dict) -> Scenario:
+def problems_of(err: ValidationError, prefix: tuple = (), root: Any = None
+                ) -> list[tuple[str | None, str]]:
+    """Pydantic's errors as (dotted field, message) pairs in the user's words
+    (flycore.error_messages); `root` defaults to the Scenario, `prefix` is the location
+    of the validated model inside it (errors raised by `Simulation.set`)."""
+    return error_messages.problems_of(err, root or Scenario, prefix)
+
+
+def validate(data: dict, source: str | None = None) -> Scenario:
     """A Scenario from plain data; raises ScenarioError naming every bad field."""
     try:
         return Scenario.model_validate(data)
     except ValidationError as err:
-        raise ScenarioError(_format(err)) from None
+        problems = problems_of(err)
+        raise ScenarioError(problems[0][1], problems[0][0], source, problems) from None
 
 
 def set_path(data: dict, dotted: str, value: Any) -> None:
@@ -276,7 +356,18 @@ def set_path(data: dict, dotted: str, value: Any) -> None:
         else:
             node[keys[-1]] = value
     except (ValueError, IndexError, AttributeError, TypeError):
-        raise ScenarioError(f"--set {dotted}: no such field or list index") from None
+        raise ScenarioError("no such field or list index", dotted) from None
+
+
+def _yaml_error(err: yaml.YAMLError, where: str) -> ScenarioError:
+    """'file, line 3: expected ...' from a YAML parser error."""
+    mark = getattr(err, "problem_mark", None)
+    problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+    line = f", line {mark.line + 1}" if mark is not None else ""
+    context, start = getattr(err, "context", None), getattr(err, "context_mark", None)
+    if context and start is not None and (mark is None or start.line != mark.line):
+        problem += f" ({context} that starts on line {start.line + 1})"
+    return ScenarioError(f"not valid YAML{line}: {problem}", source=where)
 
 
 def parse_override(text: str) -> tuple[str, Any]:
@@ -284,38 +375,65 @@ def parse_override(text: str) -> tuple[str, Any]:
     if "=" not in text:
         raise ScenarioError(f"--set expects dotted.path=value, got {text!r}")
     path, raw = text.split("=", 1)
-    return path.strip(), yaml.safe_load(raw)
+    try:
+        return path.strip(), yaml.safe_load(raw)
+    except yaml.YAMLError as err:
+        problem = getattr(err, "problem", None) or "cannot parse"
+        raise ScenarioError(f"value {raw!r} is not valid YAML: {problem}", path.strip()) from None
 
 
 def resolve(name_or_path: str) -> Path:
     """A preset name (``hover``) or a path to a YAML file."""
     p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml", ".json") and p.exists():
-        return p
+    if p.suffix in (".yaml", ".yml", ".json"):
+        if p.is_file():
+            return p
+        raise ScenarioError(f"{name_or_path}: no such scenario file")
     presets = preset_paths()
     if name_or_path in presets:
         return presets[name_or_path]
-    known = sorted(presets)
-    raise ScenarioError(f"no scenario file or preset named {name_or_path!r}; presets: {known}")
+    known = ", ".join(sorted(presets))
+    near = difflib.get_close_matches(name_or_path, list(presets), n=1)
+    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    raise ScenarioError(f"no scenario file or preset named {name_or_path!r}{hint}; "
+                        f"presets: {known}")
+
+
+def read(path: Path, where: str | None = None) -> dict:
+    """The plain data of a scenario file; a file that does not parse names its line."""
+    where = where or str(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as err:
+        raise _yaml_error(err, where) from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ScenarioError(f"cannot read: {err.strerror if isinstance(err, OSError) else err}",
+                            source=where) from None
+    data = data or {}
+    if not isinstance(data, dict):
+        raise ScenarioError("a scenario is a mapping of fields (name: value lines)", source=where)
+    return data
 
 
 def load(name_or_path: str, overrides: list[str] = (), **fields: Any) -> Scenario:
     """Load a preset or file, apply ``--set`` overrides and keyword fields, validate."""
     path = resolve(name_or_path)
-    data = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{path}: a scenario is a mapping of fields")
+    data = read(path, name_or_path)
     # Relative file paths in a scenario are relative to the scenario file.
     kin = data.get("kinematics") or {}
-    if kin.get("table") and not Path(kin["table"]).is_absolute():
+    if isinstance(kin, dict) and isinstance(kin.get("table"), str) and not Path(
+            kin["table"]).is_absolute():
         kin["table"] = str(path.parent / kin["table"])
     if not overrides and not fields:
-        return validate(data)
+        return validate(data, name_or_path)
     # Overrides address the complete document (defaults filled in), so a path into a
     # default list such as morphology.wings.0.hinge exists.
-    full = validate(data).model_dump(mode="json")
-    for text in overrides:
-        set_path(full, *parse_override(text))
-    for key, value in fields.items():
-        set_path(full, key, value)
-    return validate(full)
+    full = validate(data, name_or_path).model_dump(mode="json")
+    try:
+        for text in overrides:
+            set_path(full, *parse_override(text))
+        for key, value in fields.items():
+            set_path(full, key, value)
+    except ScenarioError as err:
+        raise ScenarioError(err.detail, err.field, name_or_path) from None
+    return validate(full, name_or_path)

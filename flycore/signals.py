@@ -6,7 +6,7 @@ import math
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 
 class _Signal(BaseModel):
@@ -65,6 +65,36 @@ class Table(_Signal):
 
 Signal = Annotated[Sine | Step | Table, Field(discriminator="kind")]
 SetPoint = Annotated[float, Field(allow_inf_nan=False)] | Signal
+
+
+def extremes(setpoint: SetPoint) -> tuple[float, float]:
+    """The lowest and highest value the set-point ever takes."""
+    if isinstance(setpoint, Sine):
+        a = abs(setpoint.amplitude)
+        return setpoint.offset - a, setpoint.offset + a
+    if isinstance(setpoint, Step):
+        return min(setpoint.before, setpoint.after), max(setpoint.before, setpoint.after)
+    if isinstance(setpoint, Table):
+        return min(setpoint.value), max(setpoint.value)
+    return float(setpoint), float(setpoint)
+
+
+def bounded(low: float, high: float, unit: str) -> object:
+    """A SetPoint type whose every value must lie in [low, high] (in `unit`): a
+    sinusoid's offset ± amplitude, both sides of a step, every table value."""
+
+    def check(setpoint: SetPoint) -> SetPoint:
+        lo, hi = extremes(setpoint)
+        if lo < low or hi > high:
+            reach = lo if lo < low else hi
+            shown = "" if lo == hi else f", reaches {reach:g}"
+            raise ValueError(f"must stay within {low:g} … {high:g} {unit} (got "
+                             f"{setpoint if lo == hi else type(setpoint).__name__.lower()}"
+                             f"{shown})")
+        return setpoint
+
+    return Annotated[SetPoint, AfterValidator(check),
+                     Field(json_schema_extra={"minimum": low, "maximum": high, "unit": unit})]
 
 
 def evaluate(setpoint: SetPoint, t: float) -> float:

@@ -9,7 +9,9 @@ run it interactively and a sweep can run it headless.
 from __future__ import annotations
 
 import copy
+import difflib
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -19,13 +21,13 @@ from pydantic import BaseModel, ValidationError
 
 from flycore.control import FlightController
 from flycore.halteres import Halteres
-from flycore.kinematics import MODE_NAMES
+from flycore.kinematics import MODE_NAMES, ModeCommands
 from flycore.motion_vision import Vision
 from flycore.perturbations import compile_pulses
 from flycore.plant import OUT_OMEGA, Divergence, Plant
 from flycore.recorder import Recorder
 from flycore.rotations import exp_so3, named_rates
-from flycore.scenario import Scenario, ScenarioError
+from flycore.scenario import Scenario, ScenarioError, problems_of
 
 STATE_COLUMNS = [
     "t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw",
@@ -40,6 +42,28 @@ SETPOINT_COLUMNS = ["setpoint_pitch_rate", "setpoint_yaw_rate", "setpoint_roll_r
                     "setpoint_forward_velocity", "setpoint_lateral_velocity",
                     "setpoint_vertical_velocity", "setpoint_altitude",
                     "estimate_lateral_position"]
+
+
+class ControllerError(Divergence):
+    """A controller returned a command that cannot reach the plant (not a ModeCommands,
+    or a field that is not a finite number). The run stops as on divergence: the
+    recording so far is kept and later `advance` calls raise again."""
+
+
+def check_commands(commands: Any, controller: Any, t: float) -> None:
+    """Raise ControllerError unless `commands` is a ModeCommands of finite numbers."""
+    name = type(controller).__name__
+    if not isinstance(commands, ModeCommands):
+        raise ControllerError(f"controller {name}: step() returned "
+                              f"{type(commands).__name__} at t = {t:.4f} s; it must return "
+                              "flycore.kinematics.ModeCommands")
+    for field in MODE_NAMES:
+        v = getattr(commands, field)
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+            shown = repr(float(v)) if isinstance(v, numbers.Real) else repr(v)
+            raise ControllerError(f"controller {name}: step() returned {field} = {shown} at "
+                                  f"t = {t:.4f} s; every ModeCommands field must be a finite "
+                                  "number (rad; frequency_change in Hz)")
 
 
 @dataclass
@@ -60,8 +84,8 @@ def steps_for(interval: float, dt: float, name: str) -> int:
     """Whole physics steps in `interval` seconds (≥ 1)."""
     k = max(1, round(interval / dt))
     if abs(k * dt - interval) > 1e-9 + 1e-6 * interval:
-        raise ScenarioError(f"{name}: its interval {interval} s is not a multiple of "
-                            f"dt = {dt} s")
+        raise ScenarioError(f"its interval {interval:g} s is not a multiple of dt = {dt:g} s",
+                            name)
     return k
 
 
@@ -83,7 +107,8 @@ class Simulation:
         self.scenario = scenario
         tau = scenario.controller.sensing.time_constant if scenario.controller else 0.01
         self.plant = Plant(scenario, smoothing=tau)
-        self.error: str | None = None  # set when the run diverged
+        self.error: str | None = None  # set when the run diverged or a controller failed
+        self._stopped: type[Divergence] = Divergence
         dt = scenario.dt
         self.tasks: list[Task] = []
         self.columns = list(STATE_COLUMNS)
@@ -105,11 +130,15 @@ class Simulation:
         if scenario.controller is not None or controller is not None:
             cfg = scenario.controller
             if cfg is not None and cfg.sensing.rates == "halteres" and self.halteres is None:
-                raise ScenarioError("controller.sensing.rates is 'halteres' but "
-                                    "sensors.halteres is false")
+                raise ScenarioError("is 'halteres' but sensors.halteres is false",
+                                    "controller.sensing.rates")
             if cfg is not None and cfg.sensing.velocity == "visual" and self.vision is None:
-                raise ScenarioError("controller.sensing.velocity is 'visual' but "
-                                    "sensors.vision is false")
+                raise ScenarioError("is 'visual' but sensors.vision is false",
+                                    "controller.sensing.velocity")
+            if cfg is not None and cfg.tunnel.enabled and self.vision is None:
+                raise ScenarioError("is true but sensors.vision is false (the tunnel "
+                                    "controller steers on the eye's wfi)",
+                                    "controller.tunnel.enabled")
             if self.controller is None:
                 self.controller = FlightController(cfg, self.plant.limits)
             rate = cfg.rate if cfg is not None else 1000.0
@@ -120,8 +149,11 @@ class Simulation:
         self.tasks.append(Task("record", steps_for(scenario.record.interval, dt,
                                                    "record.interval"), self._record))
         self.recorder = Recorder(self.columns, window=window)
-        for task in self.tasks:
-            task.run()
+        try:
+            for task in self.tasks:
+                task.run()
+        except ControllerError as err:  # raised by the first `advance`, record kept
+            self.error, self._stopped = str(err), ControllerError
 
     # --- running -----------------------------------------------------------------
     @property
@@ -135,20 +167,24 @@ class Simulation:
         Raises Divergence (and keeps it in `error`) if the state becomes non-finite;
         everything recorded until then is kept.
         """
+        if not (isinstance(duration, int | float) and math.isfinite(duration) and duration >= 0):
+            raise ValueError(f"advance: duration must be a finite number of seconds ≥ 0 "
+                             f"(got {duration!r})")
         if self.error:
-            raise Divergence(self.error)
-        target = self.plant.steps + max(0, round(duration / self.plant.dt))
+            raise self._stopped(self.error)
+        target = self.plant.steps + round(duration / self.plant.dt)
         while self.plant.steps < target:
             now = self.plant.steps
             nxt = min(now + t.period - now % t.period for t in self.tasks)
             try:
                 self.plant.step(min(nxt, target) - now)
+                for task in self.tasks:
+                    if self.plant.steps % task.period == 0:
+                        task.run()
             except Divergence as err:
                 self.error = str(err)
+                self._stopped = type(err)
                 raise
-            for task in self.tasks:
-                if self.plant.steps % task.period == 0:
-                    task.run()
             if progress:
                 progress(self.plant.t)
 
@@ -204,7 +240,9 @@ class Simulation:
             est["roll_rate"], est["pitch_rate"], est["yaw_rate"] = self.halteres.estimate
         self.estimates = est
         dt = self.control_period * self.plant.dt
-        self.plant.set_modes(self.controller.step(self.plant.t, est, dt))
+        commands = self.controller.step(self.plant.t, est, dt)
+        check_commands(commands, self.controller, self.plant.t)  # NaN never reaches DART
+        self.plant.set_modes(commands)
 
     # --- live changes ------------------------------------------------------------
     def set(self, path: str, value: Any) -> None:
@@ -215,19 +253,29 @@ class Simulation:
         section = path.split(".")[0]
         node: Any = self.scenario
         for key in parents:
-            node = node[int(key)] if isinstance(node, list) else getattr(node, key, None)
+            try:
+                node = node[int(key)] if isinstance(node, list) else getattr(node, key, None)
+            except (ValueError, IndexError):
+                node = None
             if node is None:
-                raise ScenarioError(f"{path}: no such field")
+                raise ScenarioError("no such field", path)
         if not isinstance(node, BaseModel) or leaf not in type(node).model_fields:
-            raise ScenarioError(f"{path}: no such field")
+            fields = list(type(node).model_fields) if isinstance(node, BaseModel) else []
+            near = difflib.get_close_matches(leaf, fields, n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise ScenarioError(f"no such field{hint}", path)
         if section not in LIVE_FIELDS:
-            raise ScenarioError(f"{path}: cannot change while running; live fields are "
-                                f"{sorted(LIVE_FIELDS)}")
+            raise ScenarioError("cannot change while running; live fields are "
+                                f"{', '.join(sorted(LIVE_FIELDS))}", path)
         try:
-            setattr(node, leaf, value)
+            # Validate the changed section as a whole: not every model re-validates on
+            # assignment, and a value is stored only once it is valid.
+            fields = {name: getattr(node, name) for name in type(node).model_fields}
+            checked = type(node).model_validate({**fields, leaf: value})
+            setattr(node, leaf, getattr(checked, leaf))
         except ValidationError as err:
-            msg = "; ".join(e["msg"] for e in err.errors())
-            raise ScenarioError(f"{path}: {msg} (got {value!r})") from None
+            problems = problems_of(err, tuple(int(k) if k.isdigit() else k for k in parents))
+            raise ScenarioError(problems[0][1], problems[0][0], problems=problems) from None
         if section == "wind":
             self.plant.wind_table = self.scenario.wind.compile()
         elif section == "perturbations":

@@ -1,13 +1,23 @@
+# altitude_hold: a flycore scenario (`flycore run altitude_hold`).
+# Copy this file to make your own.
+# Fields and their ranges: flycore/scenario.py and docs/conventions.md; SI units,
+# angles in degrees where a key ends in _deg. Any field can be overridden with
+# --set dotted.path=value; fields left out keep their defaults.
 name: altitude_hold
-description: "Altitude control (PD, Eqs. 35\u201336): hover, then a 10 mm step in the altitude\
-  \ set-point; PD leaves a small steady error, as the paper notes. Ideal sensors."
+description: >
+  Altitude control (PD, Eqs. 35–36): hover, then a 10 mm step in the altitude set-point;
+  PD leaves a small steady error, as the paper notes. Ideal sensors.
 duration: 1.5
+# The state at t = 0: position (m), velocity (m/s), angles in degrees.
 initial:
   body_angle_deg: 45.0
+# Closed-loop control (flycore.control); set-points and gains have ranges (docs).
 controller:
+  # Where the estimates come from: halteres or ideal (true state low-passed) rates.
   sensing:
     rates: ideal
     time_constant: 0.005
+  # Eqs. 29-31: rate errors (rad/s) to the pitch, yaw, roll modes (rad per rad/s).
   angular_rate:
     gain_pitch: 0.008
     gain_yaw: -0.008
@@ -20,12 +30,14 @@ controller:
       - -0.41596
     - - 0.60073
       - 0.48864
+  # Eq. 32: forward-velocity error (m/s) to the pitch-rate set-point.
   forward_velocity:
     enabled: true
     gain_p: -8.0
     gain_d: -0.75
     gain_i: -2.0
     setpoint: 0.0
+  # Eq. 32 for the sideways velocity (m/s), here through banking (axis: roll).
   lateral_velocity:
     enabled: true
     axis: roll
@@ -33,6 +45,7 @@ controller:
     gain_d: -2.0
     gain_i: -0.5
     setpoint: 0.0
+  # Eqs. 35-36: altitude error (m) to wingbeat frequency (Hz) and amplitude (rad).
   altitude:
     enabled: true
     setpoint:

@@ -1,15 +1,25 @@
+# forward_step: a flycore scenario (`flycore run forward_step`).
+# Copy this file to make your own.
+# Fields and their ranges: flycore/scenario.py and docs/conventions.md; SI units,
+# angles in degrees where a key ends in _deg. Any field can be overridden with
+# --set dotted.path=value; fields left out keep their defaults.
 name: forward_step
-description: 'Forward-velocity step from hover to 0.3 m/s (paper Fig. 11): the fly pitches
-  forward, accelerates and pitches back to a steady body angle. Rate (PI), forward velocity
-  and altitude control from ideal sensors; lateral velocity is left free (the roll/yaw PI
-  holds the attitude).'
+description: >
+  Forward-velocity step from hover to 0.3 m/s (paper Fig. 11): the fly pitches forward,
+  accelerates and pitches back to a steady body angle. Rate (PI), forward velocity and
+  altitude control from ideal sensors; lateral velocity is left free (the roll/yaw PI
+  holds the attitude).
 duration: 2.0
+# The state at t = 0: position (m), velocity (m/s), angles in degrees.
 initial:
   body_angle_deg: 45.0
+# Closed-loop control (flycore.control); set-points and gains have ranges (docs).
 controller:
+  # Where the estimates come from: halteres or ideal (true state low-passed) rates.
   sensing:
     rates: ideal
     time_constant: 0.005
+  # Eqs. 29-31: rate errors (rad/s) to the pitch, yaw, roll modes (rad per rad/s).
   angular_rate:
     gain_pitch: 0.008
     gain_yaw: -0.008
@@ -22,6 +32,7 @@ controller:
       - -0.41596
     - - 0.60073
       - 0.48864
+  # Eq. 32: forward-velocity error (m/s) to the pitch-rate set-point.
   forward_velocity:
     enabled: true
     gain_p: -8.0
@@ -32,6 +43,7 @@ controller:
       before: 0.0
       after: 0.3
       time: 0.1
+  # Eq. 32 for the sideways velocity (m/s), here through banking (axis: roll).
   lateral_velocity:
     enabled: false
     axis: roll
@@ -39,6 +51,7 @@ controller:
     gain_d: -2.0
     gain_i: -0.5
     setpoint: 0.0
+  # Eqs. 35-36: altitude error (m) to wingbeat frequency (Hz) and amplitude (rad).
   altitude:
     enabled: true
     setpoint: 0.0

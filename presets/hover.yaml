@@ -1,13 +1,22 @@
+# hover: a flycore scenario (`flycore run hover`).
+# Copy this file to make your own.
+# Fields and their ranges: flycore/scenario.py and docs/conventions.md; SI units,
+# angles in degrees where a key ends in _deg. Any field can be overridden with
+# --set dotted.path=value; fields left out keep their defaults.
 name: hover
 description: >
   Stable hovering: angular-rate control (PI, roll and yaw decoupled), forward and
-  lateral velocity and altitude control from ideal sensors (true state low-passed over
-  5 ms); the halteres run and are recorded.
+  lateral velocity and altitude control from ideal sensors (true state low-passed over 5
+  ms); the halteres run and are recorded.
 duration: 2.0
+# The state at t = 0: position (m), velocity (m/s), angles in degrees.
 initial:
   body_angle_deg: 45.0  # near the trimmed hovering body angle of the default fly
+# Closed-loop control (flycore.control); set-points and gains have ranges (docs).
 controller:
+  # Where the estimates come from: halteres or ideal (true state low-passed) rates.
   sensing: {rates: ideal, time_constant: 0.005}
+  # Eqs. 29-31: rate errors (rad/s) to the pitch, yaw, roll modes (rad per rad/s).
   angular_rate:
     gain_pitch: 0.008
     gain_yaw: -0.008
@@ -18,10 +27,12 @@ controller:
     # Inverse of the measured mode → torque map (docs/conventions.md): yaw commands
     # give pure yaw torque, roll commands pure roll torque.
     mixing: [[0.48864, -0.41596], [0.60073, 0.48864]]
+  # Eq. 32: forward-velocity error (m/s) to the pitch-rate set-point.
   forward_velocity: {enabled: true, gain_p: -8.0, gain_d: -0.75, gain_i: -2.0, setpoint: 0.0}
   # Lateral velocity through banking (roll); the paper's choice is axis: yaw.
   lateral_velocity: {enabled: true, axis: roll, gain_p: -4.0, gain_d: -2.0, gain_i: -0.5,
                      setpoint: 0.0}
+  # Eqs. 35-36: altitude error (m) to wingbeat frequency (Hz) and amplitude (rad).
   altitude:
     enabled: true
     setpoint: 0.0

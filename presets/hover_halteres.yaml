@@ -1,25 +1,34 @@
+# hover_halteres: a flycore scenario (`flycore run hover_halteres`).
+# Copy this file to make your own.
+# Fields and their ranges: flycore/scenario.py and docs/conventions.md; SI units,
+# angles in degrees where a key ends in _deg. Any field can be overridden with
+# --set dotted.path=value; fields left out keep their defaults.
 name: hover_halteres
 description: >
   Stable hovering with the angular rates sensed by the simulated halteres (Coriolis
   estimator, Eqs. 17-26) through a fast first-order neural response (tau = 7 ms) instead
   of the paper's G(s), whose ~4 Hz bandwidth cannot stabilise the fast hovering pitch
-  mode. Forward and lateral velocity and altitude come from the ideal sensors (true state
-  low-passed over 5 ms). The haltere estimator rectifies the wingbeat's body ripple into
-  a constant pitch-rate bias of about +4.4 rad/s, so the pitch-rate law is P only (an
-  integral would ramp on the bias) and the forward-velocity loop carries the integral
-  action (gain_i) that absorbs the residual bias; the roll and yaw estimates are unbiased,
-  so those axes keep PI. Lateral velocity is steered through roll, altitude has a small
-  integral term. Measured: max distance from the start 3.0 mm over 2 s (also 3.0 mm over
-  4 s), |roll| < 0.001 deg, pitch within 6.7 deg of its start (the ideal-sensor hover
-  preset swings by up to 7 deg too).
+  mode. Forward and lateral velocity and altitude come from the ideal sensors (true
+  state low-passed over 5 ms). The haltere estimator rectifies the wingbeat's body
+  ripple into a constant pitch-rate bias of about +4.4 rad/s, so the pitch-rate law is P
+  only (an integral would ramp on the bias) and the forward-velocity loop carries the
+  integral action (gain_i) that absorbs the residual bias; the roll and yaw estimates
+  are unbiased, so those axes keep PI. Lateral velocity is steered through roll,
+  altitude has a small integral term. Measured: max distance from the start 3.0 mm over
+  2 s (also 3.0 mm over 4 s), |roll| < 0.001 deg, pitch within 6.7 deg of its start (the
+  ideal-sensor hover preset swings by up to 7 deg too).
 duration: 2.0
+# The state at t = 0: position (m), velocity (m/s), angles in degrees.
 initial:
   body_angle_deg: 45.0  # near the trimmed hovering body angle of the default fly
 halteres:
   response: first_order
   response_time_constant: 0.007
+# Closed-loop control (flycore.control); set-points and gains have ranges (docs).
 controller:
+  # Where the estimates come from: halteres or ideal (true state low-passed) rates.
   sensing: {rates: halteres, time_constant: 0.005}
+  # Eqs. 29-31: rate errors (rad/s) to the pitch, yaw, roll modes (rad per rad/s).
   angular_rate:
     gain_pitch: 0.0035
     gain_yaw: -0.012
@@ -30,10 +39,12 @@ controller:
     # Inverse of the measured mode → torque map (docs/conventions.md): yaw commands
     # give pure yaw torque, roll commands pure roll torque.
     mixing: [[0.48864, -0.41596], [0.60073, 0.48864]]
+  # Eq. 32: forward-velocity error (m/s) to the pitch-rate set-point.
   forward_velocity: {enabled: true, gain_p: -30.0, gain_d: -0.65, gain_i: -300.0, setpoint: 0.0}
   # Lateral velocity through banking (roll); the paper's choice is axis: yaw.
   lateral_velocity: {enabled: true, axis: roll, gain_p: -12.0, gain_d: -4.0, gain_i: -2.0,
                      setpoint: 0.0}
+  # Eqs. 35-36: altitude error (m) to wingbeat frequency (Hz) and amplitude (rad).
   altitude:
     enabled: true
     setpoint: 0.0

@@ -1,13 +1,25 @@
+# pitch_rate_sine: a flycore scenario (`flycore run pitch_rate_sine`).
+# Copy this file to make your own.
+# Fields and their ranges: flycore/scenario.py and docs/conventions.md; SI units,
+# angles in degrees where a key ends in _deg. Any field can be overridden with
+# --set dotted.path=value; fields left out keep their defaults.
 name: pitch_rate_sine
-description: Tracking of a sinusoidal pitch-rate command (6 rad/s, 3 Hz) by the angular-velocity
-  controller (paper Fig. 10), with altitude hold. Ideal rate sensing.
+description: >
+  Tracking of a sinusoidal pitch-rate command (6 rad/s, 3 Hz) by the angular-velocity
+  controller (paper Fig. 10), with altitude hold. Ideal rate sensing. It has no velocity
+  loop (as in the paper's Fig. 10), so the fly drifts backwards while it tracks the
+  pitch-rate command.
 duration: 1.0
+# The state at t = 0: position (m), velocity (m/s), angles in degrees.
 initial:
   body_angle_deg: 45.0
+# Closed-loop control (flycore.control); set-points and gains have ranges (docs).
 controller:
+  # Where the estimates come from: halteres or ideal (true state low-passed) rates.
   sensing:
     rates: ideal
     time_constant: 0.005
+  # Eqs. 29-31: rate errors (rad/s) to the pitch, yaw, roll modes (rad per rad/s).
   angular_rate:
     gain_pitch: 0.008
     gain_yaw: -0.008
@@ -24,12 +36,14 @@ controller:
       kind: sine
       amplitude: 6.0
       frequency: 3.0
+  # Eq. 32: forward-velocity error (m/s) to the pitch-rate set-point.
   forward_velocity:
     enabled: false
     gain_p: -8.0
     gain_d: -0.75
     gain_i: -2.0
     setpoint: 0.0
+  # Eq. 32 for the sideways velocity (m/s), here through banking (axis: roll).
   lateral_velocity:
     enabled: false
     axis: roll
@@ -37,6 +51,7 @@ controller:
     gain_d: -2.0
     gain_i: -0.5
     setpoint: 0.0
+  # Eqs. 35-36: altitude error (m) to wingbeat frequency (Hz) and amplitude (rad).
   altitude:
     enabled: true
     setpoint: 0.0

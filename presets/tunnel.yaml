@@ -1,11 +1,18 @@
+# tunnel: a flycore scenario (`flycore run tunnel`).
+# Copy this file to make your own.
+# Fields and their ranges: flycore/scenario.py and docs/conventions.md; SI units,
+# angles in degrees where a key ends in _deg. Any field can be overridden with
+# --set dotted.path=value; fields left out keep their defaults.
 name: tunnel
-description: "Visually guided flight up a 50 mm wide tunnel with checkered walls and a blue\
-  \ overhead stripe (paper Fig. 13): the wide-field neuron steers through the yaw-rate set-point\
-  \ (Eqs. 37\u201338), the stripe detector gives \u03C3; lateral velocity through banking\
-  \ keeps the turns coordinated. Forward speed, altitude and rates from ideal sensors. The\
-  \ halteres are off: this preset's rates are ideal, and the haltere block (10 kHz) would\
-  \ cost a quarter of the run time (real-time factor 1.04 with it, 1.41 without)."
+description: >
+  Visually guided flight up a 50 mm wide tunnel with checkered walls and a blue overhead
+  stripe (paper Fig. 13): the wide-field neuron steers through the yaw-rate set-point
+  (Eqs. 37–38), the stripe detector gives σ; lateral velocity through banking keeps the
+  turns coordinated. Forward speed, altitude and rates from ideal sensors. The halteres
+  are off: this preset's rates are ideal, and the haltere block (10 kHz) would cost a
+  quarter of the run time (real-time factor 1.04 with it, 1.41 without).
 duration: 1.5
+# The state at t = 0: position (m), velocity (m/s), angles in degrees.
 initial:
   position:
   - 0.02
@@ -27,10 +34,13 @@ scene:
     length: 1.0
     height: 0.05
     wall_checker: 0.01
+# Closed-loop control (flycore.control); set-points and gains have ranges (docs).
 controller:
+  # Where the estimates come from: halteres or ideal (true state low-passed) rates.
   sensing:
     rates: ideal
     time_constant: 0.005
+  # Eqs. 29-31: rate errors (rad/s) to the pitch, yaw, roll modes (rad per rad/s).
   angular_rate:
     gain_pitch: 0.008
     gain_yaw: -0.008
@@ -43,12 +53,14 @@ controller:
       - -0.41596
     - - 0.60073
       - 0.48864
+  # Eq. 32: forward-velocity error (m/s) to the pitch-rate set-point.
   forward_velocity:
     enabled: true
     gain_p: -8.0
     gain_d: -0.75
     gain_i: -2.0
     setpoint: 0.2
+  # Eq. 32 for the sideways velocity (m/s), here through banking (axis: roll).
   lateral_velocity:
     enabled: true
     axis: roll
@@ -56,6 +68,7 @@ controller:
     gain_d: -2.0
     gain_i: -0.5
     setpoint: 0.0
+  # Eqs. 35-36: altitude error (m) to wingbeat frequency (Hz) and amplitude (rad).
   altitude:
     enabled: true
     setpoint: 0.025
@@ -63,6 +76,7 @@ controller:
     gain_frequency_d: 120
     gain_amplitude_p: 10
     gain_amplitude_d: 0.75
+  # Eqs. 37-38: wide-field image motion to the yaw-rate set-point.
   tunnel:
     enabled: true
     gain: -60.0

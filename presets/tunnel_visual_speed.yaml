@@ -1,14 +1,21 @@
+# tunnel_visual_speed: a flycore scenario (`flycore run tunnel_visual_speed`).
+# Copy this file to make your own.
+# Fields and their ranges: flycore/scenario.py and docs/conventions.md; SI units,
+# angles in degrees where a key ends in _deg. Any field can be overridden with
+# --set dotted.path=value; fields left out keep their defaults.
 name: tunnel_visual_speed
-description: "The tunnel preset with a sensory forward speed: the translation neuron's\
-  \ forward_flow over its calibrated gain (flycore.calibration.forward_flow_gain) replaces\
-  \ the ideal forward velocity; lateral velocity, altitude and rates stay ideal. The wall\
-  \ checks are 50 mm (period 0.1 m, so 0.1\u20130.3 m/s is 1\u20133 Hz, below the H-R EMD's\
-  \ temporal-frequency optimum; with the tunnel preset's 10 mm checks the response falls\
-  \ past \u2248 0.1 m/s), Eq. 37's coefficients recalibrated for them by tunnel_gains\
-  \ (window 0.5 s) and the steering gain scaled to keep the tunnel preset's gain per m of\
-  \ offset (all measured on the mid-line at the start x). No derivative term on the forward velocity: the visual estimate flickers as\
-  \ the checks pass, and its derivative upset the attitude."
+description: >
+  The tunnel preset with a sensory forward speed: the translation neuron's forward_flow
+  over its calibrated gain (flycore.calibration.forward_flow_gain) replaces the ideal
+  forward velocity; lateral velocity, altitude and rates stay ideal. The wall checks are
+  50 mm (period 0.1 m, so 0.1–0.3 m/s is 1–3 Hz, below the H-R EMD's temporal-frequency
+  optimum; with the tunnel preset's 10 mm checks the response falls past ≈ 0.1 m/s), Eq.
+  37's coefficients recalibrated for them by tunnel_gains (window 0.5 s) and the
+  steering gain scaled to keep the tunnel preset's gain per m of offset (all measured on
+  the mid-line at the start x). No derivative term on the forward velocity: the visual
+  estimate flickers as the checks pass, and its derivative upset the attitude.
 duration: 1.5
+# The state at t = 0: position (m), velocity (m/s), angles in degrees.
 initial:
   position:
   - 0.02
@@ -30,12 +37,15 @@ scene:
     length: 1.0
     height: 0.05
     wall_checker: 0.05
+# Closed-loop control (flycore.control); set-points and gains have ranges (docs).
 controller:
+  # Where the estimates come from: halteres or ideal (true state low-passed) rates.
   sensing:
     rates: ideal
     velocity: visual
     forward_flow_gain: 0.1533
     time_constant: 0.005
+  # Eqs. 29-31: rate errors (rad/s) to the pitch, yaw, roll modes (rad per rad/s).
   angular_rate:
     gain_pitch: 0.008
     gain_yaw: -0.008
@@ -48,12 +58,14 @@ controller:
       - -0.41596
     - - 0.60073
       - 0.48864
+  # Eq. 32: forward-velocity error (m/s) to the pitch-rate set-point.
   forward_velocity:
     enabled: true
     gain_p: -8.0
     gain_d: 0.0
     gain_i: -2.0
     setpoint: 0.2
+  # Eq. 32 for the sideways velocity (m/s), here through banking (axis: roll).
   lateral_velocity:
     enabled: true
     axis: roll
@@ -61,6 +73,7 @@ controller:
     gain_d: -2.0
     gain_i: -0.5
     setpoint: 0.0
+  # Eqs. 35-36: altitude error (m) to wingbeat frequency (Hz) and amplitude (rad).
   altitude:
     enabled: true
     setpoint: 0.025
@@ -68,6 +81,7 @@ controller:
     gain_frequency_d: 120
     gain_amplitude_p: 10
     gain_amplitude_d: 0.75
+  # Eqs. 37-38: wide-field image motion to the yaw-rate set-point.
   tunnel:
     enabled: true
     gain: -230.0

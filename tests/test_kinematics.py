@@ -54,9 +54,9 @@ def test_table_with_named_columns_gives_the_same_wingbeat(tmp_path):
 def test_table_with_wrong_columns_names_the_problem(tmp_path):
     path = tmp_path / "w.txt"
     np.savetxt(path, np.zeros((10, 3)))
-    with pytest.raises(ValueError, match="names 2 columns"):
-        Baseline.from_table(path, ["stroke", "rotation"])
-    with pytest.raises(ValueError, match="lacks"):
+    with pytest.raises(ValueError, match="3 columns, but kinematics.columns names 4"):
+        Baseline.from_table(path, ["stroke", "rotation", "deviation", "skip"])
+    with pytest.raises(ValueError, match="no 'deviation' column"):
         Baseline.from_table(path, ["stroke", "rotation", "skip"])
 
 

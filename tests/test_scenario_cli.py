@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import subprocess
 import sys
 
@@ -19,14 +20,17 @@ REQUIRED = ["t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "roll_
 def test_bad_field_names_the_field_and_the_allowed_range():
     with pytest.raises(ScenarioError) as err:
         validate({"dt": 0.5, "kinematics": {"frequency": 0}})
-    text = str(err.value)
-    assert "dt: Input should be less than or equal to 0.0002" in text
-    assert "kinematics.frequency: Input should be greater than 1" in text
+    assert str(err.value) == ("dt: must be ≥ 1e-07 and ≤ 0.0002 s (got 0.5); "
+                              "kinematics.frequency: must be > 1 and ≤ 2000 Hz (got 0)")
+    assert err.value.field == "dt"
+    assert err.value.problems[1] == ("kinematics.frequency", "must be > 1 and ≤ 2000 Hz (got 0)")
 
 
-def test_unknown_field_is_rejected():
-    with pytest.raises(ScenarioError, match=r"aero\.wing\.elments: Extra inputs"):
+def test_unknown_field_is_rejected_with_a_suggestion():
+    with pytest.raises(ScenarioError) as err:
         validate({"aero": {"wing": {"elments": 3}}})
+    assert str(err.value) == "aero.wing.elments: unknown field 'elments' (did you mean 'elements'?)"
+    assert err.value.field == "aero.wing.elments"
 
 
 def test_set_overrides_parse_values_as_yaml():
@@ -171,3 +175,85 @@ def test_presets_lists_every_preset_with_a_description_and_each_validates(capsys
 def test_run_refuses_an_unknown_output_format_before_simulating(tmp_path, capsys):
     assert cli.main(["run", "hover", "--out", str(tmp_path / "run.txt")]) == 2
     assert "use a .csv or .parquet" in capsys.readouterr().err
+
+
+def test_run_without_out_prints_a_summary_that_matches_the_recording(capsys, monkeypatch):
+    from flycore import simulation
+
+    runs = []
+    original = simulation.Simulation.run
+
+    def keep(self, progress=None):
+        runs.append(self)
+        return original(self, progress)
+
+    monkeypatch.setattr(simulation.Simulation, "run", keep)
+    assert cli.main(["run", "hover", "--duration", "0.02"]) == 0
+    text = capsys.readouterr().out
+    rec = runs[0].recorder
+    assert text.startswith("hover: 0.020 s simulated in ")
+    assert "× real time" in text and "not saved: add --out run.csv" in text
+    z_mm = float(text.split(" z ")[1].split(" mm")[0])
+    assert z_mm == pytest.approx(1e3 * rec["z"][-1], abs=0.05)
+    pitch = float(text.split("pitch ")[1].split("°")[0])
+    assert pitch == pytest.approx(np.degrees(rec["pitch"][-1]), abs=0.05)
+    flown = float(text.split("distance flown")[1].split(" mm")[0])
+    farthest = float(text.split("largest distance from the start ")[1].split(" mm")[0])
+    assert flown >= farthest  # a path is never shorter than the farthest point it reaches
+
+
+def test_recording_omits_signals_the_scenario_lacks_and_writes_no_negative_zero(tmp_path):
+    out = tmp_path / "run.csv"
+    assert cli.main(["run", "hover", "--duration", "0.005", "--out", str(out)]) == 0
+    header, *rows = out.read_text().splitlines()
+    columns = header.split(",")
+    # hover: halteres on, no vision, no vertical-velocity loop, no tunnel.
+    assert "haltere_pitch_rate" in columns and "setpoint_altitude" in columns
+    for absent in ("wfi", "forward_flow", "setpoint_vertical_velocity",
+                   "estimate_lateral_position"):
+        assert absent not in columns
+    cells = [c for row in rows for c in row.split(",")]
+    assert "-0" not in cells and "nan" not in cells
+
+
+def test_info_text_rounds_and_counts(capsys):
+    assert cli.main(["info", "hover"]) == 0
+    lines = dict(line.split(None, 1) for line in capsys.readouterr().out.splitlines())
+    assert lines["steps_per_wingbeat"] == "200"  # 1 / (200 Hz × 25 µs), a count
+    assert lines["time_step"] == "2.5e-05 s"
+    assert lines["wingbeat_frequency"] == "200 Hz"
+
+
+def test_info_json_names_the_unit_of_every_key(capsys):
+    assert cli.main(["info", "hover", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    units = info.pop("units")
+    assert set(units) == set(info)
+    assert units["steps_per_wingbeat"] == "count" and units["weight"] == "N"
+
+
+def test_presets_fit_one_line_of_100_characters(capsys):
+    assert cli.main(["presets"]) == 0
+    for line in capsys.readouterr().out.splitlines():
+        assert len(line) <= 100, line
+
+
+@pytest.mark.parametrize("command", ["run", "info", "presets", "figures", "bench"])
+def test_help_describes_every_flag_with_its_default(command, capsys):
+    with pytest.raises(SystemExit):
+        cli.main([command, "--help"])
+    text = capsys.readouterr().out
+    options = text.split("options:")[1]
+    entries = [e for e in re.split(r"\n  (?=-)", options) if e.strip().startswith("-")]
+    for entry in entries:
+        if entry.strip().startswith("-h"):
+            continue
+        assert "default" in entry, entry
+
+
+def test_preset_files_are_written_for_people():
+    from flycore.scenario import preset_paths
+
+    for name, path in preset_paths().items():
+        text = path.read_text(encoding="utf-8")
+        assert "\\u" not in text and text.startswith(f"# {name}: "), name

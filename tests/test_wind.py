@@ -68,7 +68,7 @@ def test_a_side_wind_pushes_the_tethered_fly_downwind():
 
 
 def test_bad_gust_names_the_field():
-    with pytest.raises(ScenarioError, match=r"wind\.gusts\.0\.one_minus_cosine\.duration"):
+    with pytest.raises(ScenarioError, match=r"wind\.gusts\.0\.duration: must be > 0"):
         validate({"wind": {"gusts": [{"kind": "one_minus_cosine", "velocity": (1, 0, 0),
                                       "duration": -1}]}})
     with pytest.raises(ScenarioError, match=r"wind\.steady"):
