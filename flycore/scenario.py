@@ -309,6 +309,15 @@ class ScenarioError(ValueError):
         self.problems = problems or [(field, detail)]
         super().__init__(format_error(self.problems, source))
 
+    @classmethod
+    def from_validation(cls, err: ValidationError, prefix: tuple = (), root: Any = None,
+                        source: str | None = None) -> ScenarioError:
+        """The ScenarioError of a pydantic ValidationError. ``prefix``: where the validated
+        model sits in the Scenario (``("controller",)`` for a ControllerConfig), so the
+        field path is the full dotted path."""
+        problems = problems_of(err, prefix, root)
+        return cls(problems[0][1], problems[0][0], source, problems)
+
 
 def format_error(problems: list[tuple[str | None, str]], source: str | None = None) -> str:
     """The one-line text of every scenario error: ``source: field: detail; field: detail``.
@@ -334,8 +343,7 @@ def validate(data: dict, source: str | None = None) -> Scenario:
     try:
         return Scenario.model_validate(data)
     except ValidationError as err:
-        problems = problems_of(err)
-        raise ScenarioError(problems[0][1], problems[0][0], source, problems) from None
+        raise ScenarioError.from_validation(err, source=source) from None
 
 
 def set_path(data: dict, dotted: str, value: Any) -> None:

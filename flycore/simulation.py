@@ -27,7 +27,7 @@ from flycore.perturbations import compile_pulses
 from flycore.plant import OUT_OMEGA, Divergence, Plant
 from flycore.recorder import Recorder
 from flycore.rotations import exp_so3, named_rates
-from flycore.scenario import Scenario, ScenarioError, problems_of
+from flycore.scenario import Scenario, ScenarioError
 
 STATE_COLUMNS = [
     "t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw",
@@ -274,8 +274,8 @@ class Simulation:
             checked = type(node).model_validate({**fields, leaf: value})
             setattr(node, leaf, getattr(checked, leaf))
         except ValidationError as err:
-            problems = problems_of(err, tuple(int(k) if k.isdigit() else k for k in parents))
-            raise ScenarioError(problems[0][1], problems[0][0], problems=problems) from None
+            where = tuple(int(k) if k.isdigit() else k for k in parents)
+            raise ScenarioError.from_validation(err, where) from None
         if section == "wind":
             self.plant.wind_table = self.scenario.wind.compile()
         elif section == "perturbations":

@@ -241,14 +241,15 @@ class SessionLoop:
         from pydantic import ValidationError
 
         from flycore.control import ControllerConfig
-        from flycore.scenario import ScenarioError, _format
+        from flycore.scenario import ScenarioError
 
         current = self.op_gains()
         merged = merge_patch(current, patch)
         try:  # validate the whole section first, so nothing is half-applied
             ControllerConfig.model_validate(merged)
         except ValidationError as err:
-            raise scenario_error(ScenarioError(_format(err)), "controller") from None
+            raise scenario_error(ScenarioError.from_validation(err, ("controller",)),
+                                 "controller") from None
         self._set("controller", merged)
         return self.op_gains()
 

@@ -3,9 +3,9 @@
 import json
 
 import pytest
-from flycore.benchmarks.stats import repeat
 
 from flycore import cli
+from flycore.benchmarks.stats import repeat
 
 
 def test_repeat_discards_the_warm_up_and_reports_median_min_max():
@@ -18,7 +18,7 @@ def test_repeat_discards_the_warm_up_and_reports_median_min_max():
 def test_bench_json_gives_every_key_a_unit_and_timings_a_spread(capsys, monkeypatch):
     from flycore.benchmarks import report
 
-    def quick(repeats=5, convergence=False):
+    def quick(repeats=5, convergence=False, server=True):
         from flycore.benchmarks.halteres import bench_halteres
 
         return {"halteres": bench_halteres(n_steps=200, repeats=repeats)}

@@ -238,7 +238,7 @@ def test_presets_fit_one_line_of_100_characters(capsys):
         assert len(line) <= 100, line
 
 
-@pytest.mark.parametrize("command", ["run", "info", "presets", "figures", "bench"])
+@pytest.mark.parametrize("command", ["run", "info", "presets", "figures", "bench", "serve"])
 def test_help_describes_every_flag_with_its_default(command, capsys):
     with pytest.raises(SystemExit):
         cli.main([command, "--help"])
