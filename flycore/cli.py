@@ -84,7 +84,7 @@ def _summary(sim, wall: float, out: Path | None) -> str:
         ]
     if out is None:
         lines.append(f"  (not saved: add --out run.csv or --out run.parquet to keep the "
-                     f"{len(rec)} × {len(sim.columns)} time series)")
+                     f"{len(rec)} × {len(rec.kept_columns())} time series)")
     return "\n".join(lines)
 
 

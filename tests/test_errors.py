@@ -335,3 +335,11 @@ def test_fourier_coefficients_are_checked_and_named(capsys):
     assert fails(["info", "--set", "kinematics.fourier={stroke: {mean: 10}}"], capsys) == (
         "error: hover: kinematics.fourier: needs a series for each of stroke, deviation, "
         "rotation (missing: deviation, rotation)")
+
+
+def test_simulation_set_names_the_full_path_inside_a_list():
+    sim = Simulation(load("gust_rejection", duration=0.01))
+    with pytest.raises(ScenarioError) as err:
+        sim.set("wind.gusts.0.start", -1.0)
+    assert (err.value.field, err.value.detail) == ("wind.gusts.0.start",
+                                                   "must be ≥ 0 s (got -1.0)")
