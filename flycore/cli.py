@@ -11,13 +11,11 @@ import argparse
 import json
 import math
 import os
-import re
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from flycore import __version__
 from flycore import scenario as scn
@@ -183,9 +181,7 @@ PRESET_LINE = 100  # characters, name included
 
 def cmd_presets(args) -> int:
     for name, path in sorted(scn.preset_paths().items()):
-        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-        text = " ".join(str(data.get("description", "")).split())
-        first = re.split(r"(?<!Eqs)(?<!Eq)(?<!Fig)\. ", text)[0].rstrip(".")  # a sentence
+        first = scn.preset_summary(path)
         room = PRESET_LINE - 25
         if len(first) > room:
             first = first[: room - 1].rsplit(" ", 1)[0].rstrip(",;:(") + "…"

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
@@ -388,6 +389,14 @@ def parse_override(text: str) -> tuple[str, Any]:
     except yaml.YAMLError as err:
         problem = getattr(err, "problem", None) or "cannot parse"
         raise ScenarioError(f"value {raw!r} is not valid YAML: {problem}", path.strip()) from None
+
+
+def preset_summary(path: Path) -> str:
+    """A preset's first sentence (its description up to the first full stop that is not
+    an abbreviation such as "Eq." or "Fig.")."""
+    data = yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}
+    text = " ".join(str(data.get("description", "")).split())
+    return re.split(r"(?<!Eqs)(?<!Eq)(?<!Fig)(?<!Figs)\. ", text)[0].rstrip(".")
 
 
 def resolve(name_or_path: str) -> Path:

@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import yaml
 from fastapi import APIRouter, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
@@ -102,12 +101,6 @@ def build_document(req: sc.ScenarioRequest, files_dir: Path,
     return scenario.model_dump(mode="json")
 
 
-def preset_summary(path: Path) -> str:
-    data = yaml.safe_load(path.read_text()) or {}
-    text = " ".join(str(data.get("description", "")).split())
-    return text.split(". ")[0].rstrip(".")
-
-
 # --- the state as JSON -----------------------------------------------------------------
 
 def state_document(session: Session) -> dict:
@@ -186,7 +179,7 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     @meta.get("/presets", response_model=list[sc.Preset])
     def presets():
         """The shipped preset scenarios, with a one-line summary each."""
-        return [{"name": n, "summary": preset_summary(p)}
+        return [{"name": n, "summary": scn.preset_summary(p)}
                 for n, p in sorted(scn.preset_paths().items())]
 
     @meta.get("/presets/{name}")
