@@ -228,6 +228,51 @@ def cmd_serve(args) -> int:
                  run_workers=args.run_workers, window=args.window, overrides=args.set or [])
 
 
+def cmd_sweep(args) -> int:
+    from tqdm import tqdm
+
+    from flycore.metrics import MetricError
+    from flycore.sweep import SweepError, run_sweep
+
+    bar = tqdm(unit="point", disable=not (args.progress or (args.progress is None
+                                                          and sys.stderr.isatty())))
+
+    def progress(done: int, total: int, failed: int) -> None:
+        bar.total = total
+        bar.update(done - bar.n)
+        bar.set_postfix(failed=failed)
+
+    try:
+        result = run_sweep(args.sweep, args.out, scheduler=args.scheduler,
+                           workers=args.workers, keep_recordings=args.keep_recordings,
+                           progress=progress)
+    except (SweepError, MetricError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"interrupted: {bar.n} of {bar.total} points done; rerun to resume",
+              file=sys.stderr)
+        return 130
+    finally:
+        bar.close()
+    print(f"{result.total} points ({result.ran} run now, {result.total - result.ran} "
+          f"already done; {result.diverged} diverged, {result.failed} failed) → "
+          f"{result.table}", file=sys.stderr)
+    return 0
+
+
+def cmd_plot_sweep(args) -> int:
+    from flycore.sweep import SweepError
+    from flycore.sweep_plot import plot_sweep
+
+    try:
+        print(plot_sweep(args.dir, args.metric, args.axes, args.png))
+    except SweepError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="flycore", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -316,6 +361,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--window", type=float, default=180.0,
                    help="seconds of live recording kept (a ring buffer)")
     p.set_defaults(func=cmd_serve)
+
+
+    p = sub.add_parser("sweep", help="run a parameter sweep on Dask (docs/sweeps.md)")
+    p.add_argument("sweep", type=Path, help="sweep file (YAML)")
+    p.add_argument("--out", type=Path, required=True,
+                   help="output folder (rerunning into it resumes)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="an existing Dask scheduler (default: a local cluster)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: cores)")
+    p.add_argument("--keep-recordings", action="store_true",
+                   help="also write each point's time series (recordings/<point>.parquet)")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar (default: when stderr is a terminal)")
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("plot-sweep", help="a sweep's metric as a line or heat map (PNG)")
+    p.add_argument("dir", type=Path, help="the sweep's output folder")
+    p.add_argument("--metric", required=True)
+    p.add_argument("--axes", nargs="+", help="one or two parameter columns")
+    p.add_argument("--png", type=Path, help="output file (default DIR/METRIC.png)")
+    p.set_defaults(func=cmd_plot_sweep)
 
     args = parser.parse_args(argv)
     try:

@@ -1,0 +1,101 @@
+"""The Gymnasium environments (flycore.gym): the Env contract, reproducibility, and the
+paper's controller as a policy."""
+
+import re
+import warnings
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import flycore.gym  # noqa: F401 — registers the environments
+from flycore.kinematics import MODE_NAMES
+from flycore.simulation import Simulation
+
+ENVS = ["flycore/Hover-v0", "flycore/Tunnel-v0"]
+GYM_DOC = Path(__file__).resolve().parent.parent / "docs" / "gym.md"
+
+
+@pytest.mark.parametrize("name", ENVS)
+def test_registered_environment_passes_check_env(name):
+    env = gym.make(name, duration=0.05)
+    with warnings.catch_warnings():
+        # Physical units are deliberate: an unbounded observation and an action box in
+        # rad and Hz (the mode limits) draw advice, not errors.
+        warnings.filterwarnings("ignore", message=".*(normalized space|infinity)")
+        check_env(env.unwrapped)
+    assert env.action_space.shape == (len(MODE_NAMES),)
+    env.close()
+
+
+def first_observations(env, seed, n=100):
+    obs, _ = env.reset(seed=seed)
+    policy = env.unwrapped.paper_policy()
+    out = [obs]
+    for _ in range(n - 1):
+        obs, _, terminated, truncated, _ = env.step(policy(obs))
+        assert not (terminated or truncated)
+        out.append(obs)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("name", ENVS)
+def test_the_same_seed_gives_the_same_first_100_observations_bit_for_bit(name):
+    a = gym.make(name, duration=0.2)
+    b = gym.make(name, duration=0.2)
+    first = first_observations(a, seed=11)
+    again = first_observations(a, seed=11)  # the same instance, reset again
+    other = first_observations(b, seed=11)  # a fresh instance
+    assert first.shape == (100, a.observation_space.shape[0])
+    assert np.isfinite(first).all()
+    assert np.array_equal(first, again) and np.array_equal(first, other)
+    assert first.tobytes() == other.tobytes()
+    b.reset(seed=12)
+    assert b.unwrapped.scenario != a.unwrapped.scenario  # another seed, another episode
+
+
+def test_the_paper_controller_through_the_env_is_the_preset_closed_loop_exactly():
+    env = gym.make("flycore/Hover-v0", duration=0.3).unwrapped
+    obs, _ = env.reset(seed=2)
+    gust = env.scenario.wind.gusts[0]
+    policy = env.paper_policy()
+    reference = Simulation(env.scenario)  # the same episode, the preset's own controller
+    for _ in range(250):  # past the gust's onset (0.1–0.15 s)
+        obs, _, terminated, _, info = env.step(policy(obs))
+        reference.advance(reference.control_period * reference.plant.dt)
+        assert not terminated
+        assert np.array_equal(info["position"], reference.plant.skel.getPositions()[3:6])
+    assert gust.start < env.sim.t
+
+
+def test_tunnel_observation_carries_vision_and_optionally_the_ommatidia():
+    env = flycore.gym.TunnelEnv(duration=0.02, ommatidia=True)
+    obs, _ = env.reset(seed=0)
+    names = env.observations
+    assert names[-4:] == ["wfi", "stripe_angle", "stripe_seen", "forward_flow"]
+    assert obs.shape == (len(names) + 642 * 3,)
+    for _ in range(10):
+        obs, *_ = env.step(np.zeros(5))
+    rgb = obs[len(names):].reshape(642, 3)
+    assert np.all((rgb >= 0) & (rgb <= 1)) and rgb.std() > 0.05  # walls, floor, sky
+    assert obs[names.index("stripe_seen")] == 1.0  # the overhead stripe is in view
+
+
+def test_the_docs_example_runs_and_the_paper_controller_beats_a_random_policy(capsys):
+    blocks = re.findall(r"```python\n(.*?)```", GYM_DOC.read_text(), flags=re.S)
+    assert blocks
+    namespace: dict = {}
+    for code in blocks:
+        exec(compile(code, str(GYM_DOC), "exec"), namespace)
+    printed = capsys.readouterr().out
+    stated = re.search(r"which prints.*?```\n(.*?)```", GYM_DOC.read_text(), flags=re.S)
+    assert printed == stated.group(1)  # the doc shows what the example prints
+    paper = float(re.search(r"paper controller: return (\S+)", printed).group(1))
+    random = float(re.search(r"random policy: return (\S+)", printed).group(1))
+    steps = namespace["env"].unwrapped.duration * 1000  # control steps at 1 kHz
+    # The paper's controller holds station for the whole episode (each step earns
+    # 1 − distance/2 cm); the random policy's mode jumps tumble the fly within steps.
+    assert paper > 0.8 * steps
+    assert random < 0.1 * steps

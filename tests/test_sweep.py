@@ -1,0 +1,260 @@
+"""Sweeps on Dask distributed (flycore.sweep): the results table, a separate scheduler
+and worker, resume after a kill, and the sweep file's errors.
+
+Scenarios last a quarter of a second so the suite stays short on two cores; every
+Dask server listens on 127.0.0.1 and is shut down here.
+"""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from flycore import cli
+from flycore import sweep as sw
+
+GUST = ("[{'kind': 'step', 'start': 0.05, 'velocity': [0, amplitude * cos(radians(elevation)),"
+        " amplitude * sin(radians(elevation))]}]")
+
+
+def gust_sweep(**extra) -> dict:
+    """Hover hit by a step gust of two speeds, sideways (elevation 0°) or downwards
+    (−90°); one extra point with the pitch-rate feedback reversed, which tumbles."""
+    doc = {
+        "name": "gusts",
+        "base": "hover",
+        "set": {"duration": 0.25, "record.interval": 0.001},
+        "axes": [{"name": "amplitude", "values": [0.1, 0.4]},
+                 {"name": "elevation", "values": [0, -90]}],
+        "derived": {"wind.gusts": GUST},
+        "points": [{"amplitude": 0.1, "elevation": 0,
+                    "controller.angular_rate.gain_pitch": -0.008}],
+        "metrics": {
+            "altitude_loss": {"kind": "max_deviation", "signal": "z", "after": 0.05,
+                              "direction": "below"},
+            "drift": {"kind": "max_deviation", "signal": "y", "after": 0.05},
+            "distance": {"kind": "distance_flown"},
+        },
+    }
+    doc.update(extra)
+    return doc
+
+
+@pytest.fixture(scope="module")
+def client():
+    from distributed import Client
+
+    cluster = sw.local_cluster(2)
+    c = Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def gust_results(client, tmp_path_factory):
+    out = tmp_path_factory.mktemp("gusts")
+    seen = []
+    result = sw.run_sweep(gust_sweep(), out, client=client,
+                          progress=lambda *a: seen.append(a))
+    return out, result, sw.read_table(out), seen
+
+
+def test_local_cluster_has_two_worker_processes_on_loopback(client):
+    info = client.scheduler_info()
+    assert client.scheduler.address.startswith("tcp://127.0.0.1:")
+    assert len(info["workers"]) == 2
+    assert all(a.startswith("tcp://127.0.0.1:") for a in info["workers"])
+    pids = client.run(os.getpid)
+    assert len(set(pids.values())) == 2 and os.getpid() not in pids.values()
+
+
+def test_two_by_two_gust_sweep_orders_the_losses_and_marks_the_tumble(gust_results):
+    out, result, table, seen = gust_results
+    rows = {(a, e, g): i for i, (a, e, g) in enumerate(zip(
+        table["amplitude"], table["elevation"], table["controller.angular_rate.gain_pitch"],
+        strict=True))}
+    for i in range(len(table["status"])):
+        print({k: table[k][i] for k in table if k != "error"})
+    assert len(table["point"]) == result.total == 5
+    ok = [rows[(a, e, None)] for a in (0.1, 0.4) for e in (0, -90)]
+    assert [table["status"][i] for i in ok] == ["ok"] * 4
+    for name in ("altitude_loss", "drift", "distance", "wall_s"):
+        assert all(math.isfinite(table[name][i]) and table[name][i] >= 0 for i in ok)
+
+    def metric(name, amplitude, elevation):
+        return table[name][rows[(amplitude, elevation, None)]]
+
+    # A downward gust pushes the fly down, the more the stronger it is; a sideways one
+    # pushes it sideways, the more the stronger; a 0.4 m/s downward gust costs more
+    # height than a sideways gust of the same speed.
+    assert metric("altitude_loss", 0.4, -90) > 2 * metric("altitude_loss", 0.1, -90)
+    assert metric("drift", 0.4, 0) > 2 * metric("drift", 0.1, 0)
+    assert metric("altitude_loss", 0.4, -90) > metric("altitude_loss", 0.4, 0)
+    assert metric("distance", 0.4, 0) > metric("distance", 0.1, 0)
+    tumble = rows[(0.1, 0, -0.008)]
+    assert table["status"][tumble] == "diverged"
+    assert "tumbled" in table["error"][tumble] or "non-finite" in table["error"][tumble]
+    assert result.diverged == 1 and result.failed == 0
+    # Progress: from (0 done, 5, 0 failed) up to all five.
+    assert seen[0] == (0, 5, 0) and seen[-1] == (5, 5, 0)
+
+
+def test_plot_sweep_draws_a_heat_map_and_a_line(gust_results, capsys):
+    out = gust_results[0]
+    assert cli.main(["plot-sweep", str(out), "--metric", "altitude_loss"]) == 0
+    heat = Path(capsys.readouterr().out.strip())
+    line = out / "line.png"
+    assert cli.main(["plot-sweep", str(out), "--metric", "drift", "--axes", "amplitude",
+                     "--png", str(line)]) == 0
+    for png in (heat, line):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert cli.main(["plot-sweep", str(out), "--metric", "lift"]) == 2
+    assert "not a metric of this sweep" in capsys.readouterr().err
+
+
+def test_rerunning_a_finished_sweep_runs_nothing(gust_results, client):
+    out, first, table, _ = gust_results
+    again = sw.run_sweep(gust_sweep(), out, client=client)
+    assert again.ran == 0 and again.total == first.total
+    assert sw.read_table(out)["wall_s"] == table["wall_s"]  # the same results, not reruns
+
+
+def test_a_killed_sweep_resumes_with_only_the_rest(tmp_path, client):
+    sweep = gust_sweep(axes=[{"name": "amplitude", "values": [0.05, 0.1, 0.15, 0.2, 0.25,
+                                                              0.3]}],
+                       set={"duration": 0.15, "record.interval": 0.001},
+                       derived={"wind.gusts": GUST.replace("elevation", "0")}, points=[],
+                       metrics={"drift": {"kind": "max_deviation", "signal": "y"}})
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(sweep))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "flycore", "sweep", str(path), "--out",
+                             str(out), "--workers", "1"], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not list((out / "points").glob("*.json")):
+            assert proc.poll() is None, "the sweep ended before it was killed"
+            time.sleep(0.02)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the sweep, its cluster and its worker
+        proc.wait()
+    finished = {p.name: p.read_text() for p in (out / "points").glob("*.json")}
+    assert 1 <= len(finished) < 6
+    result = sw.run_sweep(path, out, client=client)
+    assert result.ran == 6 - len(finished)
+    assert result.total == 6 and result.failed == 0
+    for name, text in finished.items():
+        assert (out / "points" / name).read_text() == text  # not run again
+    table = sw.read_table(out)
+    assert table["index"] == list(range(6)) and table["status"] == ["ok"] * 6
+    assert all(math.isfinite(d) for d in table["drift"])
+
+
+@pytest.fixture
+def dask_servers(tmp_path):
+    """`dask scheduler` and one `dask worker`, separate processes on loopback."""
+    dask = Path(sys.executable).with_name("dask")
+    address_file = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--dashboard-address", "127.0.0.1:0", "--scheduler-file",
+                               str(address_file)], stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.monotonic() + 60
+        while not address_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(address_file.read_text())["address"]
+        procs.append(subprocess.Popen([str(dask), "worker", address, "--nthreads", "1",
+                                       "--host", "127.0.0.1", "--dashboard-address",
+                                       "127.0.0.1:0", "--no-nanny"],
+                                      stderr=subprocess.DEVNULL))
+        yield address
+    finally:
+        for p in reversed(procs):
+            p.send_signal(signal.SIGINT)
+        for p in reversed(procs):
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+def test_sweep_runs_against_a_separate_dask_scheduler_and_worker(dask_servers, tmp_path):
+    assert dask_servers.startswith("tcp://127.0.0.1:")
+    sweep = gust_sweep(axes=[{"name": "amplitude", "values": [0.1, 0.4]}],
+                       derived={"wind.gusts": GUST.replace("elevation", "0")}, points=[],
+                       set={"duration": 0.15, "record.interval": 0.001},
+                       metrics={"drift": {"kind": "max_deviation", "signal": "y"}})
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(sweep))
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(path), "--out", str(out), "--scheduler", dask_servers,
+                     "--keep-recordings"]) == 0
+    table = sw.read_table(out)
+    assert table["status"] == ["ok", "ok"]
+    assert table["drift"][1] > table["drift"][0] > 0
+    import pyarrow.parquet as pq
+
+    recording = pq.read_table(out / "recordings" / f"{table['point'][1]}.parquet")
+    y = recording.column("y").to_numpy()
+    assert np.max(np.abs(y - y[0])) == pytest.approx(table["drift"][1], rel=0.05)
+
+
+def test_random_axes_are_seeded_and_within_their_bounds():
+    doc = {"base": "hover", "samples": 50, "seed": 7,
+           "axes": [{"field": "wind.steady", "values": [[0, 0, 0], [0.1, 0, 0]]},
+                    {"field": "controller.angular_rate.gain_pitch", "uniform": [0.004, 0.012]},
+                    {"name": "g", "log_uniform": [1e-3, 1e-1]},
+                    {"name": "c", "choice": ["a", "b"]}]}
+    sets = sw.parameter_sets(sw.load_sweep(doc))
+    assert len(sets) == 100 and sets == sw.parameter_sets(sw.load_sweep(doc))
+    gains = np.array([p["controller.angular_rate.gain_pitch"] for p in sets])
+    g = np.array([p["g"] for p in sets])
+    assert gains.min() >= 0.004 and gains.max() < 0.012 and g.min() >= 1e-3 and g.max() < 0.1
+    # log-uniform: the median sits near the geometric mean of the bounds (1e-2).
+    assert 10 ** np.median(np.log10(g)) == pytest.approx(1e-2, rel=0.5)
+    assert {p["c"] for p in sets} == {"a", "b"}
+    other = sw.parameter_sets(sw.load_sweep({**doc, "seed": 8}))
+    assert [p["g"] for p in other] != list(g)
+
+
+def test_sweep_file_errors_name_the_field(tmp_path):
+    with pytest.raises(sw.SweepError, match=r"axes\.0.*exactly one of values"):
+        sw.load_sweep({"base": "hover", "axes": [{"field": "seed", "values": [1],
+                                                  "uniform": [0, 1]}]})
+    with pytest.raises(sw.SweepError, match="metrics.s .*settling_time.*band"):
+        sw.load_sweep({"base": "hover", "metrics": {"s": {"kind": "settling_time",
+                                                          "signal": "z", "target": 0}}})
+    with pytest.raises(sw.SweepError, match="base: .*no scenario file or preset"):
+        sw.plan(sw.load_sweep({"base": "hovr", "axes": [{"field": "seed", "values": [1]}]}))
+    with pytest.raises(sw.SweepError, match="controller.angular_rate.gain_ptch"):
+        sw.plan(sw.load_sweep({"base": "hover", "axes": [
+            {"field": "controller.angular_rate.gain_ptch", "values": [0.1]}]}))
+    with pytest.raises(sw.SweepError, match="uses 'amplitud'"):
+        sw.plan(sw.load_sweep({"base": "hover", "axes": [{"name": "amplitude", "values": [1]}],
+                               "derived": {"wind.steady": "[amplitud, 0, 0]"}}))
+    with pytest.raises(sw.SweepError, match="is not allowed"):
+        sw.evaluate("__import__('os')", {})
+    path = tmp_path / "bad.yaml"
+    path.write_text("base: hover\naxes: [{field: duration, values: [0.1]}]\nmetric: {}\n")
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "o")]) == 2
+
+
+def test_a_point_that_does_not_validate_is_failed_and_the_rest_run(tmp_path, client):
+    doc = {"base": "hover", "set": {"duration": 0.02},
+           "axes": [{"field": "dt", "values": [2.5e-5, 1.0]}],
+           "metrics": {"z": {"kind": "max_deviation", "signal": "z"}}}
+    result = sw.run_sweep(doc, tmp_path, client=client)
+    table = sw.read_table(tmp_path)
+    assert table["status"] == ["ok", "failed"] and result.failed == 1
+    assert "dt" in table["error"][1] and math.isnan(table["z"][1])
