@@ -2,8 +2,8 @@
 
 Importing this module registers
 
-* ``flycore/Hover-v0`` — hold position under a random gust (the `hover_halteres`
-  preset: body rates from the halteres);
+* ``flycore/Hover-v0`` — hold position under a random gust and torque pulse (the
+  `hover_halteres` preset: body rates from the halteres);
 * ``flycore/Tunnel-v0`` — fly up the tunnel on vision (the `tunnel` preset) from a
   random lateral offset and heading.
 
@@ -188,11 +188,12 @@ class FlyEnv(gymnasium.Env):
 
 
 class HoverEnv(FlyEnv):
-    """``flycore/Hover-v0``: hold the start position while a gust blows.
+    """``flycore/Hover-v0``: hold the start position under a gust and a torque pulse.
 
     Each episode draws one gust (`flycore.wind`): a step (paper Eq. 28) or a 1−cosine
     bump of 0.05–0.2 s, horizontal, of random direction and a speed up to `max_gust`
-    m/s, starting between 0.1 s and half the episode.
+    m/s; and one 5 ms torque pulse (`flycore.perturbations`) about a random body axis
+    of up to `max_torque` N·m either way. Each starts between 0.1 s and half the episode.
 
     Reward per step: ``1 − d / max_distance`` with d the distance (m) of the body's
     centre of mass from its start, so 1 per step at the start point and 0 at the limit.
@@ -201,10 +202,15 @@ class HoverEnv(FlyEnv):
     it is truncated after `duration` seconds.
     """
 
+    # ≈ the magnetic pulses of Ristroph et al. (2010, PNAS 107:4820), which the flies
+    # corrected within a few wingbeats.
+    MAX_TORQUE = 1e-9  # N·m
+
     def __init__(self, duration: float = 1.0, max_gust: float = 0.3,
-                 max_distance: float = 0.02, scenario: str | dict = "hover_halteres"):
+                 max_torque: float = MAX_TORQUE, max_distance: float = 0.02,
+                 scenario: str | dict = "hover_halteres"):
         super().__init__(scenario, duration)
-        self.max_gust, self.max_distance = max_gust, max_distance
+        self.max_gust, self.max_torque, self.max_distance = max_gust, max_torque, max_distance
         self._start = np.array(self.scenario.initial.position)
 
     def episode_document(self, rng: np.random.Generator) -> dict:
@@ -219,6 +225,10 @@ class HoverEnv(FlyEnv):
             gust = {"kind": "one_minus_cosine", "shape": "bump", "start": start,
                     "velocity": velocity, "duration": rng.uniform(0.05, 0.2)}
         doc["wind"]["gusts"] = [*doc["wind"]["gusts"], gust]
+        pulse = {"axis": ("roll", "pitch", "yaw")[int(rng.integers(3))],
+                 "torque": rng.uniform(-self.max_torque, self.max_torque),
+                 "start": rng.uniform(0.1, max(0.1, self.duration / 2)), "duration": 5e-3}
+        doc["perturbations"] = [*doc["perturbations"], pulse]
         return doc
 
     def reward(self, before: np.ndarray, after: np.ndarray) -> float:

@@ -59,15 +59,15 @@ def test_the_same_seed_gives_the_same_first_100_observations_bit_for_bit(name):
 def test_the_paper_controller_through_the_env_is_the_preset_closed_loop_exactly():
     env = gym.make("flycore/Hover-v0", duration=0.3).unwrapped
     obs, _ = env.reset(seed=2)
-    gust = env.scenario.wind.gusts[0]
+    gust, pulse = env.scenario.wind.gusts[0], env.scenario.perturbations[0]
     policy = env.paper_policy()
     reference = Simulation(env.scenario)  # the same episode, the preset's own controller
-    for _ in range(250):  # past the gust's onset (0.1–0.15 s)
+    for _ in range(250):  # past the gust's and the pulse's onsets (0.1–0.15 s)
         obs, _, terminated, _, info = env.step(policy(obs))
         reference.advance(reference.control_period * reference.plant.dt)
         assert not terminated
         assert np.array_equal(info["position"], reference.plant.skel.getPositions()[3:6])
-    assert gust.start < env.sim.t
+    assert gust.start < env.sim.t and pulse.start + pulse.duration < env.sim.t
 
 
 def test_tunnel_observation_carries_vision_and_optionally_the_ommatidia():

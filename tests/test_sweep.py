@@ -8,6 +8,7 @@ Dask server listens on 127.0.0.1 and is shut down here.
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -119,6 +120,30 @@ def test_plot_sweep_draws_a_heat_map_and_a_line(gust_results, capsys):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert cli.main(["plot-sweep", str(out), "--metric", "lift"]) == 2
     assert "not a metric of this sweep" in capsys.readouterr().err
+
+
+def test_torque_pulse_sweep_turns_the_fly_in_proportion_to_the_impulse(client, tmp_path):
+    # A 5 ms yaw pulse (the scenario's `perturbations`, as in Ristroph et al. 2010) is
+    # short against the yaw loop: the turn it leaves grows linearly with the torque, and
+    # the peak yaw rate stays below the undamped impulse response τΔt / I_zz.
+    doc = {"base": "hover", "set": {"duration": 0.15, "record.interval": 0.001,
+                                    "perturbations": [{"axis": "yaw", "torque": 0.0,
+                                                       "start": 0.05, "duration": 0.005}]},
+           "axes": [{"field": "perturbations.0.torque", "values": [0.5e-9, 1e-9]}],
+           "metrics": {"turn": {"kind": "max_deviation", "signal": "yaw", "after": 0.05},
+                       "peak_rate": {"kind": "max_deviation", "signal": "yaw_rate",
+                                     "after": 0.05, "direction": "above"},
+                       "recovery": {"kind": "recovery_time", "signal": "yaw_rate",
+                                    "start": 0.05, "band": 0.5}}}
+    sw.run_sweep(doc, tmp_path, client=client)
+    table = sw.read_table(tmp_path)
+    print(table)
+    assert table["status"] == ["ok", "ok"]
+    assert table["turn"][1] / table["turn"][0] == pytest.approx(2.0, rel=0.1)
+    i_zz = 4.68e-13  # kg·m², the default body's yaw inertia (`flycore info hover`)
+    bound = 1e-9 * 0.005 / i_zz  # 10.7 rad/s
+    assert 0.5 * bound < table["peak_rate"][1] < bound
+    assert 0 < table["recovery"][1] < 0.1  # the rate loop takes it back within 100 ms
 
 
 def test_rerunning_a_finished_sweep_runs_nothing(gust_results, client):
@@ -258,3 +283,22 @@ def test_a_point_that_does_not_validate_is_failed_and_the_rest_run(tmp_path, cli
     table = sw.read_table(tmp_path)
     assert table["status"] == ["ok", "failed"] and result.failed == 1
     assert "dt" in table["error"][1] and math.isnan(table["z"][1])
+
+
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+
+
+def test_the_sweep_files_in_the_docs_load_and_every_point_validates():
+    blocks = re.findall(r"```yaml\n(.*?)```", (DOCS / "sweeps.md").read_text(), flags=re.S)
+    documents = [yaml.safe_load(b) for b in blocks if b.startswith(("name:", "base:"))]
+    files = sorted((DOCS / "sweeps").glob("*.yaml"))
+    assert len(documents) == 2 and files
+    for source in [*documents, *files]:
+        points = sw.plan(sw.load_sweep(source))
+        assert all(p.error is None for p in points)
+    gusts = sw.plan(sw.load_sweep(DOCS / "sweeps" / "gust_robustness.yaml"))
+    assert len(gusts) == 5 * 8
+    # direction 90°: the gust blows to the fly's left (+y) at the point's speed.
+    left = next(p for p in gusts if p.params == {"amplitude": 0.3, "direction_deg": 90})
+    velocity = left.document["wind"]["gusts"][0]["velocity"]
+    assert velocity == pytest.approx([0.0, 0.3, 0.0], abs=1e-12)
