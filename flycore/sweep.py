@@ -467,11 +467,26 @@ def _submit(jobs: list[Point], metrics: dict, keep: bool, finish, client, schedu
             cluster = local_cluster(workers)
             client = own = Client(cluster)
     try:
-        futures = {client.submit(run_point, p.document, metrics, keep, pure=False,
-                                 key=f"flycore-point-{p.id}-{time.time_ns()}"): p
-                   for p in jobs}
-        for future in as_completed(futures):
-            point = futures[future]
+        # A few jobs per worker in flight, not the whole sweep: the scheduler holds
+        # little, and a killed sweep loses only what was running.
+        waiting = iter(jobs)
+        futures: dict = {}
+        running = as_completed()
+
+        def submit_next() -> None:
+            p = next(waiting, None)
+            if p is not None:
+                f = client.submit(run_point, p.document, metrics, keep, pure=False,
+                                  key=f"flycore-point-{p.id}-{time.time_ns()}")
+                futures[f] = p
+                running.add(f)
+
+        in_flight = max(8, 2 * len(client.nthreads()))
+        for _ in range(in_flight):
+            submit_next()
+        for future in running:
+            point = futures.pop(future)
+            submit_next()
             try:
                 result = future.result()
             except Exception as err:  # noqa: BLE001 — e.g. a worker process died
