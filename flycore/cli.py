@@ -362,7 +362,6 @@ def main(argv: list[str] | None = None) -> int:
                    help="seconds of live recording kept (a ring buffer)")
     p.set_defaults(func=cmd_serve)
 
-
     p = sub.add_parser("sweep", help="run a parameter sweep on Dask (docs/sweeps.md)")
     p.add_argument("sweep", type=Path, help="sweep file (YAML)")
     p.add_argument("--out", type=Path, required=True,
