@@ -3,7 +3,8 @@
 Points with status ``diverged`` or ``failed`` have no trustworthy metric: a line plot
 marks them with a cross at the axis value, a heat map leaves their cell grey and
 labels it. Several points at the same axis values (random draws, or axes not plotted)
-are averaged, and the count is said in the title.
+are averaged, and the count is said in the title. Two random axes (values that do not
+form a grid) give a scatter coloured by the metric.
 """
 
 from __future__ import annotations
@@ -63,8 +64,10 @@ def plot_sweep(out_dir: str | Path, metric: str, axes: list[str] | None = None,
     y = np.where(ok, np.array(table[metric], dtype=float), math.nan)
     coords = [_numeric(table[a], a) for a in axes]
     on_axes = np.all([np.isfinite(c) for c in coords], axis=0)
-    per_cell = np.bincount(np.unique(np.stack(coords, 1)[on_axes], axis=0,
-                                     return_inverse=True)[1].ravel()).max()
+    used = on_axes & ok
+    per_cell = (np.bincount(np.unique(np.stack(coords, 1)[used], axis=0,
+                                      return_inverse=True)[1].ravel()).max()
+                if used.any() else 0)
     fig, ax = plt.subplots(figsize=(6, 4.5))
     title = f"{sweep.get('name', 'sweep')}: {metric}"
     if per_cell > 1:
@@ -82,6 +85,18 @@ def plot_sweep(out_dir: str | Path, metric: str, axes: list[str] | None = None,
         ax.set_xlabel(axes[0])
         ax.set_ylabel(metric)
         ax.legend()
+    elif len(np.unique(coords[0][on_axes])) * len(np.unique(coords[1][on_axes])) > \
+            2 * on_axes.sum():
+        # Random axes: a scatter coloured by the metric, not a mostly empty grid.
+        dots = ax.scatter(coords[0][used], coords[1][used], c=y[used], cmap="viridis")
+        fig.colorbar(dots, ax=ax, label=metric)
+        bad = on_axes & ~ok
+        ax.plot(coords[0][bad], coords[1][bad], "x", color="tab:red",
+                label="diverged / failed")
+        if bad.any():
+            ax.legend()
+        ax.set_xlabel(axes[0])
+        ax.set_ylabel(axes[1])
     else:
         xs = np.unique(coords[0][on_axes])
         ys = np.unique(coords[1][on_axes])
