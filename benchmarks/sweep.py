@@ -6,7 +6,9 @@ is the median of `repeats` runs, with the spread (min–max).
 * Sweep: points per minute of a fixed short scenario (`hover`, 0.3 s, a step gust per
   point) on a LocalCluster of 1 and of 2 worker processes, measured from submission to
   the last result on warm workers (their numba kernels already loaded from the cache);
-  the cluster start and the first point of a fresh worker are reported apart.
+  the cluster start and the first point of a fresh worker are reported apart, and the
+  CPU seconds per point (workers; this process) tell the sweep's own cost from the
+  machine's load.
 * Gym: `flycore/Hover-v0` and `flycore/Tunnel-v0` steps per second with the paper's
   controller as the policy, against the same scenario's bare `Simulation` advancing
   control period by control period with its own controller (control steps per second;
@@ -65,17 +67,26 @@ def bench_sweep(points: int = 8, duration: float = 0.3, repeats: int = 3) -> dic
         try:
             warm = client.run(_warm)
             out[f"worker_first_load_s_{workers}"] = max(warm.values())
-            rates, per_point = [], []
+            rates, per_point, cpu, here = [], [], [], []
             for _ in range(repeats):
                 with tempfile.TemporaryDirectory() as tmp:
+                    cpu0, here0 = client.run(time.process_time), time.process_time()
                     t0 = time.perf_counter()
                     run_sweep(sweep_document(points, duration), tmp, client=client)
                     rates.append(points / (time.perf_counter() - t0) * 60)
+                    cpu1, here1 = client.run(time.process_time), time.process_time()
+                    cpu.append(sum(cpu1[w] - cpu0[w] for w in cpu0) / points)
+                    here.append((here1 - here0) / points)
                     from flycore.sweep import read_table
 
                     per_point += read_table(tmp)["wall_s"]
             out[f"points_per_minute_{workers}"] = _spread(rates)
             out[f"point_wall_s_{workers}"] = _spread(per_point)
+            # CPU seconds per point in the workers, and in this process (client and
+            # scheduler): if they do not grow with the workers, the sweep itself does not
+            # serialise, and a speed-up short of the worker count is the machine's load.
+            out[f"worker_cpu_s_per_point_{workers}"] = _spread(cpu)
+            out[f"client_cpu_s_per_point_{workers}"] = _spread(here)
         finally:
             client.close()
             cluster.close()

@@ -388,12 +388,17 @@ def default_workers() -> int:
 
 def local_cluster(workers: int):
     """A LocalCluster of `workers` single-threaded worker processes, listening on
-    loopback only (its status page on a free port)."""
+    loopback only (its status page on a free port).
+
+    The workers' statistical profiler is off: it serves only the dashboard, and its
+    thread would take the GIL from the simulation every 10 ms."""
+    import dask
     from distributed import LocalCluster
 
-    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                        host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                        silence_logs=40)
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                            silence_logs=40)
 
 
 def run_sweep(sweep: Sweep | dict | str | Path, out_dir: str | Path, client=None,
