@@ -106,28 +106,33 @@ def bench_gym(steps: int = 500, repeats: int = 3) -> dict:
     for env_id, preset in (("flycore/Hover-v0", "hover_halteres"),
                            ("flycore/Tunnel-v0", "tunnel")):
         key = env_id.split("/")[1].split("-")[0].lower()
-        env_rates, bare_rates = [], []
+        env_rates, bare_rates, env_cpu, bare_cpu = [], [], [], []
         for r in range(repeats):
             env = gym.make(env_id, duration=steps / 1000 + 0.01).unwrapped
             obs, _ = env.reset(seed=r)
             policy = env.paper_policy()
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for _ in range(steps):
                 obs, *_ = env.step(policy(obs))
             env_rates.append(steps / (time.perf_counter() - t0))
+            env_cpu.append((time.process_time() - c0) / steps * 1e6)
             # The same recording as the environment's (every 10 ms), so the ratio is
             # the environment's own overhead.
             sim = Simulation(load(preset, duration=steps / 1000 + 0.01,
                                   **{"record.interval": 0.01}), window=1)
             chunk = sim.control_period * sim.plant.dt
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for _ in range(steps):
                 sim.advance(chunk)
             bare_rates.append(steps / (time.perf_counter() - t0))
+            bare_cpu.append((time.process_time() - c0) / steps * 1e6)
         out[f"{key}_env_steps_per_s"] = _spread(env_rates)
         out[f"{key}_bare_control_steps_per_s"] = _spread(bare_rates)
         out[f"{key}_env_over_bare"] = (statistics.median(env_rates)
                                        / statistics.median(bare_rates))
+        # CPU µs per control step: less sensitive than wall time to other processes.
+        out[f"{key}_env_cpu_us_per_step"] = _spread(env_cpu)
+        out[f"{key}_bare_cpu_us_per_step"] = _spread(bare_cpu)
     return out
 
 
