@@ -34,6 +34,7 @@ from . import schemas as sc
 from .access import Access
 from .runs import RunManager
 from .session import CommandError, Session, scenario_error
+from .sweeps import SweepManager
 
 PATH_FIELDS = ("kinematics.table", "morphology.body_mesh")
 # Every status an endpoint can answer besides its success: 400 a body that is not JSON,
@@ -139,7 +140,8 @@ def state_document(session: Session) -> dict:
 # --- the app -----------------------------------------------------------------------------
 
 def create_app(session: Session, runs: RunManager, data_dir: Path,
-               web_dir: Path | None = None, token: str | None = None) -> FastAPI:
+               web_dir: Path | None = None, token: str | None = None,
+               sweeps: SweepManager | None = None) -> FastAPI:
     """The API over one live session and a run manager; `token`, when given, is needed
     by every request (server/access.py)."""
     app = FastAPI(title="flycore", version=flycore.__version__,
@@ -352,6 +354,41 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
         """Cancel a queued or running run (its status becomes `cancelled`)."""
         _run(run_id)
         return runs.cancel(run_id)
+
+    def vet(document: dict) -> None:
+        scenario = scn.validate(document)
+        check_paths(scenario, files_dir)
+        check_cost(scenario)
+
+    @headless.post("/sweeps", status_code=202)
+    def submit_sweep(document: dict[str, Any]) -> dict[str, Any]:
+        """Start a parameter sweep (a sweep file's document, docs/sweeps.md) on the
+        server's Dask workers; poll GET /sweeps/{id}."""
+        if sweeps is None:
+            raise CommandError(409, "this server runs no sweeps")
+        return sweeps.submit(document, vet)
+
+    @headless.get("/sweeps/{sweep_id}")
+    def get_sweep(sweep_id: str) -> dict[str, Any]:
+        """A sweep's progress: status (running/done/failed), total, done, failed."""
+        if sweeps is None:
+            raise CommandError(404, f"no sweep with id {sweep_id!r}", "sweep_id")
+        return sweeps.get(sweep_id)
+
+    @headless.get("/sweeps/{sweep_id}/results")
+    def sweep_results(sweep_id: str, format: Literal["csv", "parquet"] = "csv"):
+        """One row per point: parameters, metrics, status, wall time."""
+        if sweeps is None:
+            raise CommandError(404, f"no sweep with id {sweep_id!r}", "sweep_id")
+        path = sweeps.results(sweep_id)
+        if format == "parquet":
+            return _file(path, format, f"sweep-{sweep_id}")
+        import pyarrow.csv as pacsv
+        import pyarrow.parquet as pq
+
+        out = Path(tempfile.mkstemp(suffix=".csv", dir=tmp_dir)[1])
+        pacsv.write_csv(pq.read_table(path), out)
+        return _file(out, format, f"sweep-{sweep_id}", delete=True)
 
     @files.put("/files/{name}", status_code=201)
     async def upload(name: str, request: Request) -> dict[str, Any]:

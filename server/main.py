@@ -27,12 +27,14 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
     from .api import create_app
     from .runs import RunManager
     from .session import CommandError, Session
+    from .sweeps import SweepManager
 
     data_dir = Path(data_dir).resolve()
     data_dir.mkdir(parents=True, exist_ok=True)
     scenario = scn.load(preset, list(overrides))  # a bad preset stops here, before any process
     session = Session(data_dir, window=window)
     runs = RunManager(data_dir / "runs", workers=run_workers)
+    sweeps = SweepManager(data_dir / "sweeps", workers=run_workers)  # Dask starts on use
     view = None
     try:
         session.command("load", document=scenario.model_dump(mode="json"),
@@ -40,7 +42,7 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
                         else None)
         token = token_for(host, os.environ.get("FLYCORE_TOKEN"))
         app = create_app(session, runs, data_dir, Path(str(resources.files("flycore_server.web"))),
-                         token=token)
+                         token=token, sweeps=sweeps)
         if viewer:
             from .viewer import Viewer
 
@@ -67,6 +69,7 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
         if view is not None:
             view.close()
         runs.close()
+        sweeps.close()
         saved = session.close()
         if saved:
             print(f"live recording ({saved['rows']} rows) saved to {saved['path']}",

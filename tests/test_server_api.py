@@ -364,3 +364,39 @@ def test_a_killed_worker_leaves_a_readable_partial_recording(server, client):
     assert len(rec["t"]) > 100 and np.all(np.diff(rec["t"]) > 0)
     again = client.post("/runs", json={"preset": "hover", "duration": 0.02}).json()
     assert wait_for(client, again["id"])["status"] == "done"  # the next run works
+
+
+def test_a_sweep_over_rest_runs_on_dask_and_returns_its_table(server, tmp_path):
+    from flycore_server.sweeps import SweepManager
+
+    _, session, runs, data = server
+    sweeps = SweepManager(tmp_path / "sweeps", workers=1)
+    try:
+        client = TestClient(create_app(session, runs, data, sweeps=sweeps))
+        doc = {"name": "gusts", "base": "hover", "set": {"duration": 0.3},
+               "axes": [{"name": "gust", "values": [0.1, 0.4]}],
+               "derived": {"wind.gusts": "[{'kind': 'step', 'start': 0.05, "
+                                         "'velocity': [0, 0, -gust]}]"},
+               "metrics": {"altitude_loss": {"kind": "max_deviation", "signal": "z"}}}
+        r = client.post("/sweeps", json=doc)
+        assert r.status_code == 202, r.text
+        sweep_id = r.json()["id"]
+        end = time.time() + 300
+        while (s := client.get(f"/sweeps/{sweep_id}").json())["status"] == "running":
+            assert time.time() < end
+            time.sleep(0.5)
+        assert s["status"] == "done" and s["total"] == 2 and s["failed"] == 0, s
+        csv = client.get(f"/sweeps/{sweep_id}/results").text
+        assert csv.splitlines()[0].count(",") >= 4 and len(csv.splitlines()) == 3
+        table = pq.read_table(io.BytesIO(client.get(
+            f"/sweeps/{sweep_id}/results", params={"format": "parquet"}).content)).to_pydict()
+        print({k: table[k] for k in ("gust", "altitude_loss", "status")})
+        loss = dict(zip(table["gust"], table["altitude_loss"], strict=True))
+        assert loss[0.4] > loss[0.1] > 0  # a stronger downward gust sinks the fly more
+        assert client.get("/sweeps/nope").status_code == 404
+        bad = client.post("/sweeps", json={**doc, "base": "/etc/passwd"})
+        assert bad.status_code == 422 and bad.json()["field"] == "base"
+        code = client.post("/sweeps", json={**doc, "metrics": {"x": {"kind": "os:system"}}})
+        assert code.status_code == 422 and code.json()["field"] == "metrics.x.kind"
+    finally:
+        sweeps.close()
