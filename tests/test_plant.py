@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.linalg import expm
 
 from flycore.aero import body_wrench
 from flycore.plant import Divergence, Plant, plant_kernel
@@ -41,23 +42,33 @@ def test_tethered_hovering_kinematics_support_the_body_weight():
     mean = cycle_mean(plant)
     ratio = mean["force_z"] / (plant.model.total_mass * 9.81)
     print(f"cycle-mean vertical force / weight = {ratio:.3f}")
-    assert 0.9 <= ratio <= 1.3
+    assert ratio == pytest.approx(0.98, abs=0.005)  # docs/plant.md; terms: test_lift_terms
     # Bilateral symmetry: no mean side force, roll or yaw torque.
     assert abs(mean["force_y"]) < 1e-6 * abs(mean["force_z"])
     assert abs(mean["roll_torque"]) < 1e-15 and abs(mean["yaw_torque"]) < 1e-15
 
 
+def rotation_angle_between(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle (rad) of the rotation taking a to b: ‖a − b‖_F = 2√2 sin(θ/2), accurate for
+    small angles (acos of the trace loses everything below ≈ 1e-8 rad)."""
+    return 2.0 * math.asin(min(1.0, np.linalg.norm(a - b) / (2.0 * math.sqrt(2.0))))
+
+
 def test_wings_track_the_commanded_kinematics_in_free_flight():
+    """The velocity command log(R⁻¹ R(t + dt))/dt is integrated by the ball joint as
+    R exp(dt ω), which lands on R(t + dt) up to round-off (≈ 1e-15 rad a step, not
+    accumulating: each step corrects the last; measured ≈ 5e-14°). 1e-9° bounds that
+    with four orders to spare; a command 1 % short misses by ≈ 1 % of a step's rotation
+    (≈ 0.04°)."""
     plant = Plant(Scenario())
     worst = 0.0
     for _ in range(200):  # one wingbeat in steps of ~5 physics steps
         plant.step(5)
         for actual, desired in zip(plant.wing_rotations(), plant.desired_wing_rotations(),
                                    strict=True):
-            c = (np.trace(actual.T @ desired) - 1) / 2
-            worst = max(worst, math.degrees(math.acos(min(1.0, c))))
+            worst = max(worst, math.degrees(rotation_angle_between(actual, desired)))
     print(f"max wing tracking error {worst:.2e}°")
-    assert worst < 0.1
+    assert worst < 1e-9
 
 
 def test_resultant_wrench_equals_applying_every_element_force():
@@ -141,28 +152,9 @@ def test_prescribed_motion_imposes_the_body_rates_and_velocity():
     assert st["yaw_rate"] == pytest.approx(-3.0, abs=1e-9)
     assert st["pitch_rate"] == pytest.approx(0.5, abs=1e-9)
     assert st["x"] == pytest.approx(0.1 * plant.t, rel=1e-9)
-    # Constant body-frame rates from a level start: the heading turns at yaw_rate
-    # combined with the pitch rotation, R(t) = exp(t [ω]).
-    r = plant.body_rotation()
-    expected = exp_so3(np.array([0.0, -0.5, -3.0]) * plant.t)
-    np.testing.assert_allclose(r, expected, atol=1e-9)
-
-
-def test_rotational_and_added_mass_terms_each_add_lift_to_the_translational_force():
-    """With the digitised Drosophila wingbeat the wing rotates ahead of stroke reversal,
-    so the rotational term (Eq. 3) adds lift (Dickinson, Lehmann & Sane 1999)."""
-    def lift(rotational, added_mass):
-        s = Scenario(tethered=True,
-                     aero={"wing": {"rotational": rotational, "added_mass": added_mass}})
-        plant = Plant(s)
-        return cycle_mean(plant)["force_z"] / (plant.model.total_mass * 9.81)
-
-    translational = lift(False, False)
-    with_rotation, with_added = lift(True, False), lift(False, True)
-    print(f"lift/weight: translational {translational:.3f}, + rotational "
-          f"{with_rotation:.3f}, + added mass {with_added:.3f}")
-    # A hand calculation with the same wingbeat at 200 Hz gives ≈ 0.84 × weight for the
-    # translational term alone (reference ballpark, different meshes).
-    assert 0.7 < translational < 0.95
-    assert with_rotation > translational + 0.03
-    assert with_added > translational + 0.03
+    # Constant body-frame rates ω (FLU: pitch_rate = −ω_y) from a level start:
+    # R(t) = exp(t [ω]×), the matrix exponential of the skew matrix (scipy, not the plant's
+    # exp_so3).
+    w = np.array([0.0, -0.5, -3.0]) * plant.t
+    skew = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    np.testing.assert_allclose(plant.body_rotation(), expm(skew), atol=1e-9)
