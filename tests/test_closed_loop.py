@@ -1,7 +1,10 @@
 """The paper's demonstrations (§II.E, Figs. 10–13) reproduced by the presets."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
+from conftest import preset_run
 
 from flycore.analysis import settled_mean, wingbeat_average
 from flycore.figures import forward_speed_sweep
@@ -12,9 +15,10 @@ WALL_CLEARANCE = 0.025 - 2.9e-3  # tunnel half-width minus the wing tip's reach 
 
 
 def run(name, *overrides, **fields):
-    sim = Simulation(load(name, list(overrides), **fields))
-    sim.run()
-    return sim, sim.recorder.as_dict()
+    """(object with .plant.f0, read-only recording) of a preset run, shared for the
+    session with tests/test_documented_figures.py (tests/conftest.py)."""
+    f0, r = preset_run(name, *overrides, **fields)
+    return SimpleNamespace(plant=SimpleNamespace(f0=f0)), r
 
 
 def test_pitch_rate_follows_a_sinusoidal_command():  # Fig. 10

@@ -109,3 +109,22 @@ def test_closed_loop_hands_the_halteres_body_frame_rates_when_the_body_is_pitche
         got = r[f"haltere_{name}"][1:]
         print(f"{name}: imposed {value:+.1f}, halteres {got.min():+.12f}…{got.max():+.12f}")
         np.testing.assert_allclose(got, value, atol=1e-9)
+
+
+def test_dc_normalised_filter_is_3_db_down_at_5_3_hz():
+    """docs/control.md: G(s)/G(0) has its −3 dB point at 5.30 Hz (|G(iω)/G(0)|² = ½ is a
+    quadratic in ω², solved by hand) and its poles at |s| = √134.3 = 11.6 rad/s."""
+    g0 = B0 / A0
+    # (B0² + B1² x) = ½ g0² ((A0 − x)² + A1² x), x = ω²
+    x = max(np.roots([0.5 * g0**2, 0.5 * g0**2 * (A1**2 - 2 * A0) - B1**2,
+                      0.5 * g0**2 * A0**2 - B0**2]).real)
+    f3 = math.sqrt(x) / (2 * math.pi)
+    h = Halteres(HaltereParams(ideal=True, ideal_filter=True))
+    t, est, _, _ = run(h, lambda t: np.array([math.sin(2 * math.pi * f3 * t), 0.0, 0.0]),
+                       2.0)
+    late = t >= 2.0 - 2 / f3  # two whole periods after the transient (e^(−10.25·1.6))
+    gain = math.sqrt(2 * np.mean(est[late, 0] ** 2))
+    print(f"f(−3 dB) = {f3:.4f} Hz; measured gain there {gain:.5f} (1/√2 = {2**-0.5:.5f})")
+    assert f3 == pytest.approx(5.30, abs=0.005)
+    assert gain == pytest.approx(2**-0.5, rel=1e-3)
+    assert math.sqrt(A0) == pytest.approx(11.6, abs=0.05)

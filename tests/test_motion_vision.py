@@ -68,6 +68,23 @@ def test_photoreceptor_fir_covers_999_per_mille_of_the_area() -> None:
     assert Photoreceptors(1, 500.0).times[-1] >= t_end
 
 
+def test_default_photoreceptor_has_the_papers_log_normal_shape() -> None:
+    """Eq. 14 with t_p = 15 ms, σ = 0.32 (paper), by hand: V(10 ms) = 0.44810,
+    V(20 ms) = 0.66757, V(30 ms) = 0.09576 of the peak. At 1 kHz taps sit on whole ms."""
+    taps = Photoreceptors(1, 1000.0).taps.astype(np.float64)
+    ratios = taps[[10, 20, 30]] / taps[15]
+    print(f"\ntap ratios at 10, 20, 30 ms: {ratios.round(5)}")
+    np.testing.assert_allclose(ratios, [0.44810, 0.66757, 0.09576], atol=2e-5)
+
+
+def test_vision_defaults_use_the_papers_time_constants(drum_vision: Vision) -> None:
+    """The chain a scenario builds (500 Hz): photoreceptor V(30 ms)/V(10 ms) = 0.21369 and
+    EMD delay pole e^(−2 ms/35 ms) = 0.944459, by hand from t_p, σ and τ of the paper."""
+    taps = drum_vision.photoreceptors.taps.astype(np.float64)
+    assert taps[15] / taps[5] == pytest.approx(0.21369, abs=1e-5)
+    assert drum_vision.emds.coefficients[0] == pytest.approx(0.944459, abs=1e-6)
+
+
 # --------------------------------------------------------------------------- EMDs
 
 
@@ -76,6 +93,18 @@ def test_delay_filter_is_the_exact_first_order_discretisation() -> None:
         a, b, c, d = delay_filter(0.035, rate)
         assert a == pytest.approx(math.exp(-1 / (rate * 0.035)), rel=1e-12)
         assert (b, c, d) == pytest.approx((1 - a, 1.0, 0.0))
+
+
+def test_default_emd_delay_decays_with_the_papers_35_ms() -> None:
+    """Receptor A steps 0 → 1 while B stays at 1: V'_A V_B − V_A V'_B = −e^(−t/τ) exactly
+    at the samples (the delay is one sample behind its input), τ = 35 ms (Eq. 15)."""
+    rate = 1000.0
+    emd = EMDArray(np.array([[0, 1]]), rate)
+    emd.step(np.array([0.0, 1.0]))
+    out = np.array([emd.step(np.array([1.0, 1.0]))[0] for _ in range(120)])
+    expected = -np.exp(-np.arange(120) / rate / 0.035)
+    print(f"\nEMD step: at 35 ms {out[35]:.6f} (−1/e = {-math.exp(-1):.6f})")
+    np.testing.assert_allclose(out, expected, atol=1e-6)  # float32
 
 
 def drifting_grating_emd(speed_deg_s: float, rate: float = 500.0) -> float:
