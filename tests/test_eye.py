@@ -33,10 +33,16 @@ def test_neighbour_angles_span_the_papers_range(eye: CompoundEye) -> None:
     print(f"\nneighbour angles: min {a.min():.2f}°, mean {a.mean():.2f}°, max {a.max():.2f}°")
     assert a.min() == pytest.approx(6.8, abs=0.1)  # paper §II.C.1: 6.8°–9.3°
     assert a.max() < 9.5
+    # docs/sensors.md at its two decimals: 6.85°–9.44°, mean 8.61°.
+    assert (a.min(), a.mean(), a.max()) == pytest.approx((6.85, 8.61, 9.44), abs=0.005)
+    # Projecting onto the sphere at every subdivision level instead evens the spacing
+    # (the paper's 6.8° minimum comes from subdividing flat and projecting once).
     v, f = icosphere(3, project_each_level=True)
     e = mesh_edges(f)
     b = np.degrees(np.arccos(np.sum(v[e[:, 0]] * v[e[:, 1]], axis=1)))
     print(f"re-projected at each level: {b.min():.2f}°–{b.max():.2f}° (mean {b.mean():.2f}°)")
+    assert len(e) == 1920 and b.min() > a.min() + 1.0
+    assert b.max() / b.min() < a.max() / a.min()
 
 
 def test_eye_is_left_right_mirror_symmetric(eye: CompoundEye) -> None:
@@ -77,6 +83,8 @@ def test_weight_map_reproduces_the_gaussian_acceptance_width() -> None:
         f"{ratio.min():.3f}–{ratio.max():.3f}"
     )
     assert np.all(np.abs(ratio - 1) < 0.02)
+    print(f"face 64: {w.nnz} non-zeros")
+    assert w.nnz / 1e3 == pytest.approx(266, abs=0.5)  # docs/sensors.md: 266 k
     assert acceptance(np.array([eye.delta_rho / 2]), eye.delta_rho)[0] == pytest.approx(0.5)
 
 

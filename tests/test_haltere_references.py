@@ -128,3 +128,12 @@ def test_dc_normalised_filter_is_3_db_down_at_5_3_hz():
     assert f3 == pytest.approx(5.30, abs=0.005)
     assert gain == pytest.approx(2**-0.5, rel=1e-3)
     assert math.sqrt(A0) == pytest.approx(11.6, abs=0.05)
+
+
+def test_default_knob_mass_and_stalk_are_calliphoras_scaled_to_drosophila():
+    """docs/sensors.md: m = 32 ng, d = 0.21 mm — Calliphora's 5.89 µg and 1.2 mm
+    (willdickson/haltere-forces) scaled isometrically by body length, 3/17."""
+    p = HaltereParams()
+    assert p.knob_mass * 1e12 == pytest.approx(32, abs=0.5)
+    assert p.stalk_length * 1e3 == pytest.approx(0.21, abs=0.005)
+    assert p.knob_mass == pytest.approx(5.89e-9 * (3 / 17) ** 3, rel=1e-12)

@@ -171,6 +171,8 @@ def test_wide_field_output_reverses_with_rotation_direction(drum_vision: Vision)
     print(f"\ndrum, yaw_rate +2 rad/s (turning left): wfi {left:+.4f}; −2 rad/s: {right:+.4f}")
     assert left < 0 < right  # wfi ∝ −yaw_rate (Eq. 37)
     assert left == pytest.approx(-right, rel=0.1)
+    # docs/sensors.md, three decimals (face 32, 0.1–0.3 s): −0.119 / +0.120.
+    assert (left, right) == pytest.approx((-0.119, 0.120), abs=0.0005)
 
 
 def test_wide_field_output_is_rate_independent(drum_vision: Vision) -> None:
@@ -215,6 +217,9 @@ def test_wide_field_is_near_zero_mid_tunnel_and_signals_lateral_position(
     assert abs(centre) < 0.1 * rot
     assert left > 0 > right  # Eq. 37: + c·p, p > 0 to the left
     assert abs(left) > 10 * abs(centre)
+    # docs/sensors.md at its stated figures: 0.0014 of the rotation's response, ±1.4e-3.
+    assert abs(centre) / rot == pytest.approx(0.0014, abs=0.00005)
+    assert (left, right) == pytest.approx((1.4e-3, -1.4e-3), abs=0.05e-3)
 
 
 @pytest.mark.parametrize("pitch_deg", [0.0, 30.0])
@@ -232,7 +237,7 @@ def test_stripe_detector_recovers_yaw_relative_to_the_tunnel(
         f"\nstripe angle, pitch {pitch_deg:.0f}°: |σ + ψ| max {err.max():.2f}°, "
         f"mean {err.mean():.2f}° over {len(err)} poses"
     )
-    assert err.max() < 3.0
+    assert err.max() < 1.3  # docs/sensors.md: within 1.3° over the 24 poses
 
 
 def test_stripe_angle_is_nan_without_a_stripe(drum_vision: Vision) -> None:

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import preset_run
 
-from flycore.calibration import forward_flow_gain
+from flycore.calibration import forward_flow_gain, tunnel_gains
 from flycore.motion_vision import Vision, VisionParams
 from flycore.rotations import rotation_from_euler
 from flycore.scenario import load
 from flycore.scene import tunnel
-from flycore.simulation import Simulation
 
 TUNNEL_WIDTH = 0.05  # m, the paper's 50 mm tunnel (§II.E.5 demo)
 CHECKER = 0.05  # m: wall period 0.1 m, so 0.1–0.3 m/s is 1–3 Hz, below the EMD optimum
@@ -63,6 +63,10 @@ def test_translation_neuron_signals_forward_motion_and_ignores_yaw(vision: Visio
     assert forward > 0 > backward
     assert backward == pytest.approx(-forward, rel=0.2)
     assert worst < 0.2 * forward
+    # docs/sensors.md at its stated figures: ±0.051, 3.4 %, yaw cell 0.058.
+    assert (forward, backward) == pytest.approx((0.051, -0.051), abs=0.0005)
+    assert worst / forward == pytest.approx(0.034, abs=0.0005)
+    assert abs(wfi_turning) == pytest.approx(0.058, abs=0.0005)
 
 
 def test_tunnel_preset_calibration_is_positive_and_monotonic_over_0_1_to_0_3_m_s() -> None:
@@ -76,11 +80,26 @@ def test_tunnel_preset_calibration_is_positive_and_monotonic_over_0_1_to_0_3_m_s
     assert cal["gain"] > 0 and cal["slope"] > 0
     # The preset holds this calibration (4 figures).
     assert scenario.controller.sensing.forward_flow_gain == pytest.approx(cal["gain"], rel=1e-3)
+    # docs/sensors.md at its stated figures.
+    assert cal["responses"] == pytest.approx([0.0197, 0.0307, 0.0334], abs=0.00005)
+    assert cal["gain"] == pytest.approx(0.153, abs=0.0005)
+    assert cal["slope"] == pytest.approx(0.069, abs=0.0005)
+
+
+def test_eq37_coefficients_measured_in_the_tunnel_scene() -> None:
+    """docs/sensors.md: `tunnel_gains` in the tunnel preset's scene at 0.2 m/s on the
+    mid-line gives 0.0153 WFI per rad/s and 0.890 WFI per m (the preset still flies with
+    an earlier calibration, 0.0147 and 0.919)."""
+    scenario = load("tunnel", **{"initial.position": [0.02, 0.0, 0.025]})
+    gains = tunnel_gains(scenario, SPEED)
+    print(f"\nrotation gain {gains['rotation_gain']:.5f} per rad/s, position gain "
+          f"{gains['position_gain']:.4f} per m")
+    assert gains["rotation_gain"] == pytest.approx(0.0153, abs=0.00005)
+    assert gains["position_gain"] == pytest.approx(0.890, abs=0.0005)
 
 
 def test_tunnel_flight_on_the_visual_speed_estimate() -> None:
-    sim = Simulation(load("tunnel_visual_speed"))
-    r = sim.run().as_dict()
+    _, r = preset_run("tunnel_visual_speed")  # shared with test_documented_figures
     travelled = r["x"][-1] - r["x"][0]
     late = r["t"] > r["t"][-1] - 0.5
     est = r["estimate_forward_velocity"][late]
