@@ -514,13 +514,16 @@ class Vision:
         self.emds.load_state_dict(s["emds"])
         self._rgb[:] = s["rgb"]
 
-    def step(self, position: np.ndarray, R_world_from_head: np.ndarray) -> dict[str, float]:
+    def step(self, position: np.ndarray, R_world_from_head: np.ndarray,
+             luminance_noise: np.ndarray | None = None) -> dict[str, float]:
         """One vision sample at a head pose.
 
         Parameters
         ----------
         position : (3,) array, m, world frame
         R_world_from_head : (3, 3) array, head (FLU) → world rotation
+        luminance_noise : (n_ommatidia,) array or None, added to each ommatidium's
+            luminance (0–1 scale) before the photoreceptors (sensor noise)
 
         Returns
         -------
@@ -533,6 +536,8 @@ class Vision:
         R = np.asarray(R_world_from_head, dtype=np.float64)
         self._look_into(position, R)
         _luminance(self._rgb, self._lum)
+        if luminance_noise is not None:
+            self._lum += np.asarray(luminance_noise, dtype=np.float32)
         v = self.photoreceptors.step(self._lum)
         self._emd = self.emds.step(v)
         wfi = self.wide_field(self._emd)

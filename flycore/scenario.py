@@ -246,10 +246,17 @@ class SceneMotion(_Strict):
 
 
 class SensorsConfig(_Strict):
-    """Which sensory blocks run (their signals are recorded even in open loop)."""
+    """Which sensory blocks run (their signals are recorded even in open loop), and
+    optional white sensor noise drawn from `Scenario.seed` (off by default)."""
 
     halteres: bool = True
     vision: bool = False
+    haltere_noise: float = Field(
+        0.0, ge=0, le=1e3, description="rad/s: standard deviation of white noise added to "
+        "each body rate the halteres sense, every haltere sample")
+    photoreceptor_noise: float = Field(
+        0.0, ge=0, le=1.0, description="standard deviation of white noise added to each "
+        "ommatidium's luminance (0–1) before the photoreceptors, every vision sample")
 
 
 class Scenario(_Strict):
@@ -259,7 +266,8 @@ class Scenario(_Strict):
     # 2.5e-5 s (200 steps per 200 Hz wingbeat): cycle-mean forces and moments within
     # 1 % of those at dt/4 (convergence study: docs/plant.md, `flycore bench --convergence`).
     dt: float = Field(2.5e-5, ge=1e-7, le=2e-4, description="physics time step (s)")
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="seeds the sensor noise "
+                      "(sensors.haltere_noise, sensors.photoreceptor_noise)")
     tethered: bool = Field(False, description="hold the body fixed (= body_motion.kind fixed)")
     gravity: float = Field(9.81, ge=0, le=100, description="m/s²")
     body_motion: BodyMotion = Field(default_factory=BodyMotion)

@@ -109,6 +109,11 @@ class Simulation:
         self.plant = Plant(scenario, smoothing=tau)
         self.error: str | None = None  # set when the run diverged or a controller failed
         self._stopped: type[Divergence] = Divergence
+        # Independent streams per noisy sensor, from Scenario.seed: drawn only when the
+        # noise is on, so runs without noise do not depend on the seed.
+        streams = np.random.SeedSequence(scenario.seed).spawn(2)
+        self.rngs = {"halteres": np.random.default_rng(streams[0]),
+                     "vision": np.random.default_rng(streams[1])}
         dt = scenario.dt
         self.tasks: list[Task] = []
         self.columns = list(STATE_COLUMNS)
@@ -198,8 +203,11 @@ class Simulation:
     def _halteres(self) -> None:
         # The body-frame angular velocity the plant kernel used in its last step (one
         # physics step, 25 µs, behind t — against a 4 ms estimator window).
-        self.halteres.step(self.plant.t, self.plant.out[OUT_OMEGA], self.plant.phase,
-                           self.plant.frequency)
+        omega = self.plant.out[OUT_OMEGA]
+        noise = self.scenario.sensors.haltere_noise
+        if noise:
+            omega = omega + self.rngs["halteres"].normal(0.0, noise, 3)
+        self.halteres.step(self.plant.t, omega, self.plant.phase, self.plant.frequency)
 
     def _vision(self) -> None:
         q = self.plant.skel.getPositions()
@@ -210,7 +218,10 @@ class Simulation:
             c, s = math.cos(spin), math.sin(spin)
             undo = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
             eye, r = undo @ eye, undo @ r
-        self.visual = self.vision.step(eye, r)
+        noise = self.scenario.sensors.photoreceptor_noise
+        lum = (self.rngs["vision"].normal(0.0, noise, self.vision.eye.n_ommatidia)
+               if noise else None)
+        self.visual = self.vision.step(eye, r, lum)
 
     def perceived(self) -> dict[str, float]:
         """The 'ideal' estimates: the true state low-passed at every physics step
@@ -338,7 +349,8 @@ class Simulation:
 
     def _block_states(self) -> dict:
         out = {"error": self.error, "estimates": dict(self.estimates),
-               "visual": dict(self.visual)}
+               "visual": dict(self.visual),
+               "rngs": {k: g.bit_generator.state for k, g in self.rngs.items()}}
         if self.vision is not None:
             out["vision"] = self.vision.state_dict()
         if self.halteres is not None:
@@ -351,6 +363,8 @@ class Simulation:
         self.error = states["error"]
         self.estimates = states["estimates"]
         self.visual = states["visual"]
+        for k, state in states["rngs"].items():
+            self.rngs[k].bit_generator.state = state
         if self.vision is not None:
             self.vision.load_state_dict(states["vision"])
         if self.halteres is not None:

@@ -147,3 +147,17 @@ def test_rotational_force_magnitude_trailing_edge_first(side):
     expected = CR * RHO * rate * CHORD**2 * WIDTH
     np.testing.assert_allclose(abs((f1 - f0) @ n), expected, rtol=1e-9)
     np.testing.assert_allclose(np.cross(f1 - f0, n), 0.0, atol=1e-18)
+
+
+def test_default_coefficients_are_the_documented_ones():
+    """docs/aerodynamics.md's coefficients (typed above from the cited sources) are the
+    defaults a scenario flies with."""
+    from flycore.aero import AIR_DENSITY, BodyAeroParams, WingAeroParams
+
+    wing, bod = WingAeroParams(), BodyAeroParams()
+    assert AIR_DENSITY == RHO and wing.elements == 10
+    assert (wing.lift, wing.drag) == (tuple(LIFT), tuple(DRAG))
+    assert wing.rotational_coefficient == CR and wing.center_of_pressure == tuple(CP)
+    assert (bod.k_parallel, bod.k_normal, bod.reference_area, bod.reference_length) == (
+        K_P, K_N, S, L)
+    assert (bod.moment_sin, bod.moment_cos) == (tuple(A), tuple(B))

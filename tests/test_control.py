@@ -142,5 +142,11 @@ def test_a_user_controller_plugs_in_without_touching_the_core():
     assert len(user.seen) == 21  # 1 kHz for 20 ms, plus t = 0
     np.testing.assert_allclose(sim.recorder["stroke_mean"][1:],
                                -0.001 * sim.recorder["estimate_pitch_rate"][1:], atol=1e-12)
+    # A stateless user controller without state_dict(): a snapshot still repeats the run.
     snap = sim.snapshot()
+    sim.advance(0.005)
+    first = sim.recorder.array()
     sim.restore(snap)
+    assert len(sim.recorder) == len(first) - 10
+    sim.advance(0.005)
+    np.testing.assert_array_equal(sim.recorder.array(), first)

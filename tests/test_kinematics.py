@@ -86,8 +86,11 @@ def test_stroke_plane_angle_tilts_the_stroke_plane_nose_down():
     np.testing.assert_allclose(span_fwd, [math.cos(beta), 0, -math.sin(beta)], atol=1e-12)
 
 
+BASELINE = Baseline.from_fourier()
+
+
 def _deformed(phase, modes, side=1):
-    b = Baseline.from_fourier()
+    b = BASELINE
     return deformed_angles(b.coeffs, b.stroke_mean, b.stroke_amplitude, phase,
                            ModeCommands(**modes).as_array(), side)
 
