@@ -66,3 +66,29 @@ def test_frequency_change_keeps_the_wingbeat_phase_continuous():
     plant.set_modes(ModeCommands(frequency_change=30.0))
     plant.step(1)
     assert plant.phase - before == pytest.approx((200.0 + 30.0) * plant.dt, rel=1e-12)
+
+
+# docs/conventions.md, "Measured effect on the cycle-averaged wrench": per +10° (+10 Hz),
+# torques in nN·m to one decimal ("0" and "≈ 0" both read as 0.0 at that precision) and
+# the vertical force in % of the weight to whole per cent.
+MODE_TABLE = {
+    "stroke_mean": (0.0, 2.2, 0.0, 0),
+    "stroke_amplitude_difference": (1.2, 0.0, -1.3, 0),
+    "stroke_plane_difference": (-1.0, 0.0, -1.0, 0),
+    "frequency_change": (0.0, 0.0, 0.0, 10),
+    "amplitude_change": (0.0, -0.1, 0.0, 26),
+}
+
+
+@pytest.mark.parametrize("mode", list(MODE_TABLE))
+def test_mode_wrench_table_of_docs_conventions_md(baseline, mode):
+    value = 10.0 if mode == "frequency_change" else math.radians(10)
+    d = change(baseline, **{mode: value})
+    weight = Plant(Scenario()).skel.getMass() * 9.81
+    got = (d["roll_torque"] * 1e9, d["pitch_torque"] * 1e9, d["yaw_torque"] * 1e9,
+           d["force_z"] / weight * 100)
+    print(f"{mode}: roll {got[0]:+.3f}, pitch {got[1]:+.3f}, yaw {got[2]:+.3f} nN·m, "
+          f"vertical {got[3]:+.2f} % of weight")
+    roll, pitch, yaw, lift = MODE_TABLE[mode]
+    assert got[:3] == pytest.approx((roll, pitch, yaw), abs=0.05)
+    assert got[3] == pytest.approx(lift, abs=0.5)
