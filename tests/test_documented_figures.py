@@ -205,3 +205,17 @@ def test_drum_torque_follows_the_drum_with_the_magnitude_of_the_control_chain():
         # torque is within 1.6 % of the torque of the mean command (measured).
         assert torque == pytest.approx(expected, rel=0.03)
         assert abs(torque) * 1e10 == pytest.approx(**stated(1.3, 1))
+
+
+def test_loop_rates_of_docs_control_md():
+    """The plant every 25 µs; halteres 10 kHz, vision 500 Hz, controller 1 kHz, recorder
+    every 0.5 ms — each a whole number of physics steps."""
+    from flycore.simulation import Simulation
+
+    sim = Simulation(load("tunnel", duration=0.001, **{"sensors.halteres": True,
+                                                       "vision.face_size": 8}))
+    periods = {task.name: task.period * sim.plant.dt for task in sim.tasks}
+    print(f"dt {sim.plant.dt} s; task periods {periods}")
+    assert sim.plant.dt == 25e-6
+    assert periods == pytest.approx({"halteres": 1e-4, "vision": 2e-3, "control": 1e-3,
+                                     "record": 5e-4}, rel=1e-12)

@@ -118,7 +118,7 @@ def test_without_air_the_whole_fly_falls_at_g():
     print(f"system COM drop {z - z0:.6e} m, ballistic {expected - z0:.6e} m")
     # DART's semi-implicit step conserves the momentum of the internally driven wings to
     # O(dt): at 2.5e-5 s the COM velocity wobbles by ≈ 1 mm/s (0.25 % of this drop).
-    assert z == pytest.approx(expected, rel=0.01)
+    assert z - z0 == pytest.approx(expected - z0, rel=0.0025)  # docs/plant.md: to 0.25 %
 
 
 def test_non_finite_state_stops_with_a_clear_error(capfd):
