@@ -68,6 +68,23 @@ def test_photoreceptor_fir_covers_999_per_mille_of_the_area() -> None:
     assert Photoreceptors(1, 500.0).times[-1] >= t_end
 
 
+def test_default_photoreceptor_has_the_papers_log_normal_shape() -> None:
+    """Eq. 14 with t_p = 15 ms, σ = 0.32 (paper), by hand: V(10 ms) = 0.44810,
+    V(20 ms) = 0.66757, V(30 ms) = 0.09576 of the peak. At 1 kHz taps sit on whole ms."""
+    taps = Photoreceptors(1, 1000.0).taps.astype(np.float64)
+    ratios = taps[[10, 20, 30]] / taps[15]
+    print(f"\ntap ratios at 10, 20, 30 ms: {ratios.round(5)}")
+    np.testing.assert_allclose(ratios, [0.44810, 0.66757, 0.09576], atol=2e-5)
+
+
+def test_vision_defaults_use_the_papers_time_constants(drum_vision: Vision) -> None:
+    """The chain a scenario builds (500 Hz): photoreceptor V(30 ms)/V(10 ms) = 0.21369 and
+    EMD delay pole e^(−2 ms/35 ms) = 0.944459, by hand from t_p, σ and τ of the paper."""
+    taps = drum_vision.photoreceptors.taps.astype(np.float64)
+    assert taps[15] / taps[5] == pytest.approx(0.21369, abs=1e-5)
+    assert drum_vision.emds.coefficients[0] == pytest.approx(0.944459, abs=1e-6)
+
+
 # --------------------------------------------------------------------------- EMDs
 
 
@@ -76,6 +93,18 @@ def test_delay_filter_is_the_exact_first_order_discretisation() -> None:
         a, b, c, d = delay_filter(0.035, rate)
         assert a == pytest.approx(math.exp(-1 / (rate * 0.035)), rel=1e-12)
         assert (b, c, d) == pytest.approx((1 - a, 1.0, 0.0))
+
+
+def test_default_emd_delay_decays_with_the_papers_35_ms() -> None:
+    """Receptor A steps 0 → 1 while B stays at 1: V'_A V_B − V_A V'_B = −e^(−t/τ) exactly
+    at the samples (the delay is one sample behind its input), τ = 35 ms (Eq. 15)."""
+    rate = 1000.0
+    emd = EMDArray(np.array([[0, 1]]), rate)
+    emd.step(np.array([0.0, 1.0]))
+    out = np.array([emd.step(np.array([1.0, 1.0]))[0] for _ in range(120)])
+    expected = -np.exp(-np.arange(120) / rate / 0.035)
+    print(f"\nEMD step: at 35 ms {out[35]:.6f} (−1/e = {-math.exp(-1):.6f})")
+    np.testing.assert_allclose(out, expected, atol=1e-6)  # float32
 
 
 def drifting_grating_emd(speed_deg_s: float, rate: float = 500.0) -> float:
@@ -142,6 +171,8 @@ def test_wide_field_output_reverses_with_rotation_direction(drum_vision: Vision)
     print(f"\ndrum, yaw_rate +2 rad/s (turning left): wfi {left:+.4f}; −2 rad/s: {right:+.4f}")
     assert left < 0 < right  # wfi ∝ −yaw_rate (Eq. 37)
     assert left == pytest.approx(-right, rel=0.1)
+    # docs/sensors.md, three decimals (face 32, 0.1–0.3 s): −0.119 / +0.120.
+    assert (left, right) == pytest.approx((-0.119, 0.120), abs=0.0005)
 
 
 def test_wide_field_output_is_rate_independent(drum_vision: Vision) -> None:
@@ -186,6 +217,9 @@ def test_wide_field_is_near_zero_mid_tunnel_and_signals_lateral_position(
     assert abs(centre) < 0.1 * rot
     assert left > 0 > right  # Eq. 37: + c·p, p > 0 to the left
     assert abs(left) > 10 * abs(centre)
+    # docs/sensors.md at its stated figures: 0.0014 of the rotation's response, ±1.4e-3.
+    assert abs(centre) / rot == pytest.approx(0.0014, abs=0.00005)
+    assert (left, right) == pytest.approx((1.4e-3, -1.4e-3), abs=0.05e-3)
 
 
 @pytest.mark.parametrize("pitch_deg", [0.0, 30.0])
@@ -203,7 +237,7 @@ def test_stripe_detector_recovers_yaw_relative_to_the_tunnel(
         f"\nstripe angle, pitch {pitch_deg:.0f}°: |σ + ψ| max {err.max():.2f}°, "
         f"mean {err.mean():.2f}° over {len(err)} poses"
     )
-    assert err.max() < 3.0
+    assert err.max() < 1.3  # docs/sensors.md: within 1.3° over the 24 poses
 
 
 def test_stripe_angle_is_nan_without_a_stripe(drum_vision: Vision) -> None:
