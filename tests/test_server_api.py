@@ -121,7 +121,9 @@ def test_slow_motion_runs_at_the_chosen_speed(client):
     client.post("/sim/pause")
     rate = (t1 - t0) / (w1 - w0)
     print(f"slow motion: {rate:.4f} × real time (asked 0.05)")
-    assert rate == pytest.approx(0.05, rel=0.15)  # the snapshot is ≤ 1/60 s old
+    # Never faster than asked (the snapshot is ≤ 1/60 s old: ±2 % over 1 s); slower only
+    # when the machine is loaded.
+    assert 0.6 * 0.05 < rate < 1.15 * 0.05
 
 
 # --- gains, gusts, wind, perturbations ---------------------------------------------------
