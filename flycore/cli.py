@@ -273,6 +273,28 @@ def cmd_plot_sweep(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    """A recording (from `flycore run`, `/runs` or the live session) as a `.viser` file."""
+    from flycore_server.export import export_viser  # the server package, lazily
+    from flycore_server.replay import read_recording
+
+    if args.viser.suffix != ".viser":
+        raise scn.ScenarioError(f"--viser {args.viser}: use a .viser file name")
+    beside = args.recording.parent / "scenario.json"  # a run folder of `flycore serve`
+    if args.scenario is None and beside.exists():
+        scenario = scn.validate(json.loads(beside.read_text()))
+    else:
+        scenario = scn.load(args.scenario or "hover", args.set or [])
+    try:
+        columns = read_recording(args.recording)
+    except (ValueError, OSError) as err:
+        raise scn.ScenarioError(f"{args.recording}: {err}") from None
+    info = export_viser(scenario, columns, args.viser, speed=args.speed, fps=args.fps)
+    print(f"wrote {info['frames']} frames ({info['duration']:.1f} s of playback, "
+          f"{info['bytes']} bytes) to {args.viser}", file=sys.stderr)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="flycore", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -381,6 +403,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--axes", nargs="+", help="one or two parameter columns")
     p.add_argument("--png", type=Path, help="output file (default DIR/METRIC.png)")
     p.set_defaults(func=cmd_plot_sweep)
+
+    p = sub.add_parser("export", help="a recording as a .viser 3-D recording (docs/viewer.md)",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("recording", type=Path, help="a .parquet or .csv recording")
+    p.add_argument("--viser", type=Path, required=True, help="output .viser file")
+    p.add_argument("--scenario", help="the preset or YAML it ran (default: scenario.json "
+                   "beside the recording, else hover)")
+    p.add_argument("--set", action="append", metavar="PATH=VALUE",
+                   help="override a scenario field (repeatable)")
+    p.add_argument("--speed", type=float, default=0.05, help="playback speed, × real time")
+    p.add_argument("--fps", type=float, default=40.0, help="frames per second of playback")
+    p.set_defaults(func=cmd_export)
 
     args = parser.parse_args(argv)
     try:

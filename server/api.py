@@ -306,6 +306,27 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
         session.command("recording", path=str(path), since=since)
         return _file(path, format, "recording", delete=True)
 
+    @sim.get("/recording/export.viser",
+             responses={200: {"content": {"application/octet-stream": {}}}})
+    def recording_export(speed: float = Query(0.05, gt=0, le=10, description="×"),
+                         fps: float = Query(40.0, gt=0, le=120)):
+        """The live recording as a `.viser` 3-D recording (see `/runs/{id}/export.viser`)."""
+        path = Path(tempfile.mkstemp(suffix=".parquet", dir=tmp_dir)[1])
+        try:
+            session.command("recording", path=str(path))
+            return _viser_file(session.command("scenario"), path, "recording", speed, fps)
+        finally:
+            path.unlink(missing_ok=True)
+
+    def _viser_file(document: dict, recording: Path, stem: str, speed: float, fps: float):
+        from .export import export_viser
+        from .replay import read_recording
+
+        out = Path(tempfile.mkstemp(suffix=".viser", dir=tmp_dir)[1])
+        export_viser(scn.validate(document), read_recording(recording), out, speed, fps)
+        return FileResponse(out, media_type="application/octet-stream",
+                            filename=f"{stem}.viser", background=BackgroundTask(out.unlink))
+
     # --- headless runs -------------------------------------------------------------
     @headless.post("/runs", response_model=sc.RunStatus, status_code=202)
     def submit_run(req: sc.RunRequest):
@@ -348,6 +369,20 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
         out = Path(tempfile.mkstemp(suffix=".csv", dir=tmp_dir)[1])
         parquet_to_csv(path, out)
         return _file(out, format, run_id, delete=True)
+
+    @headless.get("/runs/{run_id}/export.viser",
+                  responses={200: {"content": {"application/octet-stream": {}}}})
+    def run_export(run_id: str, speed: float = Query(0.05, gt=0, le=10, description="×"),
+                   fps: float = Query(40.0, gt=0, le=120)):
+        """The run as a `.viser` 3-D recording; play it in viser's static client at
+        ``/replay/?playbackPath=/runs/{id}/export.viser`` (docs/viewer.md)."""
+        _run(run_id)
+        try:
+            path = runs.recording(run_id)
+        except FileNotFoundError:
+            raise CommandError(409, f"run {run_id} has no recording yet") from None
+        document = json.loads((runs.root / run_id / "scenario.json").read_text())
+        return _viser_file(document, path, run_id, speed, fps)
 
     @headless.delete("/runs/{run_id}", response_model=sc.RunStatus)
     def cancel_run(run_id: str):
@@ -425,9 +460,21 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     app.include_router(headless)
     app.include_router(files)
     app.add_middleware(Access, token=token)
+    mount_replay_client(app)  # before the front page's catch-all /
     if web_dir is not None:  # the front page at /, after the API's own paths
         app.mount("/", StaticFiles(directory=web_dir, html=True), name="web")
     return app
+
+
+def mount_replay_client(app: FastAPI) -> None:
+    """viser's bundled static client at `/replay/`, which plays a `.viser` file named by
+    `?playbackPath=` (no Node, no viser server needed)."""
+    import viser
+    from fastapi.staticfiles import StaticFiles
+
+    build = Path(viser.__file__).parent / "client" / "build"
+    if (build / "index.html").exists():
+        app.mount("/replay", StaticFiles(directory=build, html=True), name="replay")
 
 
 def parquet_to_csv(parquet: Path, csv: Path) -> None:

@@ -46,7 +46,7 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
         if viewer:
             from .viewer import Viewer
 
-            view = Viewer(session, host=host, port=viewer_port)
+            view = Viewer(session, host=host, port=viewer_port, runs=runs)
             app.state.viewer_port = view.port
         config = uvicorn.Config(app, host=host, port=port, log_level="warning",
                                 timeout_graceful_shutdown=2)
