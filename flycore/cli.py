@@ -289,7 +289,10 @@ def cmd_export(args) -> int:
         columns = read_recording(args.recording)
     except (ValueError, OSError) as err:
         raise scn.ScenarioError(f"{args.recording}: {err}") from None
-    info = export_viser(scenario, columns, args.viser, speed=args.speed, fps=args.fps)
+    try:
+        info = export_viser(scenario, columns, args.viser, speed=args.speed, fps=args.fps)
+    except ValueError as err:
+        raise scn.ScenarioError(f"--speed/--fps: {err}") from None
     print(f"wrote {info['frames']} frames ({info['duration']:.1f} s of playback, "
           f"{info['bytes']} bytes) to {args.viser}", file=sys.stderr)
     return 0

@@ -323,7 +323,12 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
         from .replay import read_recording
 
         out = Path(tempfile.mkstemp(suffix=".viser", dir=tmp_dir)[1])
-        export_viser(scn.validate(document), read_recording(recording), out, speed, fps)
+        try:
+            export_viser(scn.validate(document), read_recording(recording), out, speed, fps)
+        except ValueError as err:  # too many frames, or an empty recording
+            out.unlink(missing_ok=True)
+            raise CommandError(422, str(err), "speed" if "frames" in str(err) else None) \
+                from None
         return FileResponse(out, media_type="application/octet-stream",
                             filename=f"{stem}.viser", background=BackgroundTask(out.unlink))
 

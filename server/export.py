@@ -23,6 +23,7 @@ from .replay import Replay
 from .scene3d import FAR, MM, NEAR, FlyGeometry, FlyScene, add_world
 
 EXACT_SPEED = 0.05
+MAX_FRAMES = 20_000  # ≈ 8 min at 40 frames/s; more makes a file a browser chokes on
 
 
 def _free_port() -> int:
@@ -51,6 +52,12 @@ def export_viser(scenario: Scenario, columns: dict[str, np.ndarray], out: Path,
     if not (speed > 0 and fps > 0):
         raise ValueError("speed and fps must be positive")
     replay = Replay(scenario, columns, "export")
+    dt = speed / fps  # simulated seconds per frame
+    times = np.arange(replay.start, replay.end + dt / 2, dt)
+    if len(times) > MAX_FRAMES:
+        raise ValueError(f"{replay.end - replay.start:.3g} s at speed {speed:g}× and {fps:g} "
+                         f"frames/s is {len(times)} frames (at most {MAX_FRAMES}): raise "
+                         "the speed or lower the frame rate")
     quiet = contextlib.redirect_stdout(io.StringIO())  # viser prints a banner, unasked
     with quiet:
         server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
@@ -66,8 +73,6 @@ def export_viser(scenario: Scenario, columns: dict[str, np.ndarray], out: Path,
         add_world(server.scene, scenario)
         fly.show_exact(speed <= EXACT_SPEED)
         serializer = server.get_scene_serializer()
-        dt = speed / fps  # simulated seconds per frame
-        times = np.arange(replay.start, replay.end + dt / 2, dt)
         for t in times:
             fly.pose(replay.frame(replay.index(float(t))))
             serializer.insert_sleep(1.0 / fps)

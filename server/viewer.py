@@ -318,7 +318,8 @@ class Viewer:
             return
         handle = self._gain_handles[path]
         value = bool(handle.value) if isinstance(handle.value, bool) else float(handle.value)
-        self._command(event, "patch_gains", patch=patch_for(path, value))
+        if self._command(event, "patch_gains", patch=patch_for(path, value)) is None:
+            self._seen = None  # refused: read the session's value back into the slider
 
     def _apply_toggles(self) -> None:
         if self.fly is None:

@@ -134,8 +134,10 @@ def test_viewer_shows_scene_panel_plots_and_eye_that_change_as_it_runs(server, p
     eye.wait_for()
     assert "Mercator" in page.inner_text("body")
     api.post("/sim/start").raise_for_status()
-    _wait(lambda: api.get("/state").json()["t"] > 0.05, 120, "the session to run")
+    # a second of flight down the tunnel, so the plots have a history for the picture
+    _wait(lambda: api.get("/state").json()["t"] > 1.0, 240, "the session to run")
     t0 = _wait(lambda: _status_time(page) > 0.01 and _status_time(page), 60, "status")
+    page.evaluate("document.querySelectorAll('*').forEach(e => { e.scrollTop = 0; })")
     before, plot_before, eye_src = _shot(page), _shot(page, page.locator(".uplot").first), \
         eye.get_attribute("src")
     _wait(lambda: api.get("/state").json()["t"] > t0 + 0.1, 120, "more simulated time")
@@ -151,11 +153,12 @@ def test_viewer_shows_scene_panel_plots_and_eye_that_change_as_it_runs(server, p
     assert changed > 0.01
     from PIL import Image
 
-    Image.fromarray(after.astype(np.uint8)).save(tmp_path / "viewer.png")
-    if os.environ.get("FLYCORE_UPDATE_SCREENSHOTS") == "1":
+    Image.fromarray(before.astype(np.uint8)).save(tmp_path / "viewer.png")
+    Image.fromarray(after.astype(np.uint8)).save(tmp_path / "viewer_later.png")
+    if os.environ.get("FLYCORE_UPDATE_SCREENSHOTS") == "1":  # the README's picture
         out = ROOT / "docs" / "screenshots" / "viewer.png"
         out.parent.mkdir(parents=True, exist_ok=True)
-        Image.fromarray(after.astype(np.uint8)).save(out)
+        Image.fromarray(before.astype(np.uint8)).save(out)
 
 
 def test_gust_button_adds_a_gust_the_api_sees(server, page):
@@ -176,7 +179,7 @@ def test_gust_button_adds_a_gust_the_api_sees(server, page):
     assert g["start"] <= state["t"]
 
 
-def test_gain_set_through_the_api_moves_the_slider_and_back(server, page):
+def test_gain_set_through_the_api_moves_the_slider_and_back(server, page, browser):
     api = server["api"]
     page.get_by_role("tab", name="Controller").click()
     page.get_by_text("gain_pitch", exact=True).wait_for()
@@ -191,6 +194,15 @@ def test_gain_set_through_the_api_moves_the_slider_and_back(server, page):
     field.press("Enter")
     _wait(lambda: abs(api.get("/gains").json()["angular_rate"]["gain_pitch"] - loaded)
           < 1e-9, 60, "GET /gains to show the viewer's value")
+    # a second browser sees the same state
+    other = browser.new_page(viewport={"width": 1000, "height": 700})
+    other.set_default_timeout(SLOW)
+    other.goto(server["viewer"])
+    other.get_by_text("scenario tunnel").wait_for()
+    other.get_by_role("tab", name="Controller").click()
+    other.get_by_text("gain_pitch", exact=True).wait_for()
+    assert abs(_slider_value(other, "gain_pitch") - loaded) < 1e-9
+    other.close()
 
 
 def _finished_run(api, duration: float) -> str:
@@ -223,15 +235,16 @@ def test_a_finished_run_opens_in_replay_and_the_timeline_moves_it(server, page):
     page.get_by_text("scenario tunnel").wait_for()
 
 
-def test_exported_viser_file_plays_in_the_static_client(server, browser, tmp_path):
+def test_exported_viser_file_plays_in_the_static_client(server, browser, page, tmp_path):
     api = server["api"]
     api.post("/sim/pause")  # leave the CPU to the browser's software WebGL
+    page.close()  # (the last test) the live viewer's rendering would starve the player
     run_id = _finished_run(api, 0.04)
     r = api.get(f"/runs/{run_id}/export.viser", params={"speed": 0.02, "fps": 30})
     r.raise_for_status()
     assert len(r.content) > 1000
     (tmp_path / "run.viser").write_bytes(r.content)
-    pg = browser.new_page(viewport={"width": 900, "height": 600})
+    pg = browser.new_page(viewport={"width": 640, "height": 480})
     pg.set_default_timeout(SLOW)
     base = f"http://127.0.0.1:{server['port']}"
     pg.goto(f"{base}/replay/?playbackPath={base}/runs/{run_id}/export.viser")
@@ -241,7 +254,7 @@ def test_exported_viser_file_plays_in_the_static_client(server, browser, tmp_pat
     # wings beating change pixels there while the grid around it stays as it was (a
     # change of the client's render resolution would change both).
     frames, fly_moved = [], 0.0
-    for _ in range(20):
+    for _ in range(40):
         time.sleep(0.8)
         frames.append(_shot(pg))
         if len(frames) < 2:
@@ -249,7 +262,7 @@ def test_exported_viser_file_plays_in_the_static_client(server, browser, tmp_pat
         d = np.abs(frames[-1] - frames[-2]).sum(axis=2) > 30
         h, w = d.shape
         box = np.zeros_like(d)
-        box[h // 2 - 90:h // 2 + 90, w // 2 - 120:w // 2 + 120] = True
+        box[h // 2 - 80:h // 2 + 80, w // 2 - 100:w // 2 + 100] = True
         if d[~box].mean() < 1e-3:
             fly_moved = max(fly_moved, d[box].mean())
         if fly_moved > 0.005:
@@ -260,3 +273,13 @@ def test_exported_viser_file_plays_in_the_static_client(server, browser, tmp_pat
     print(f"static client: {fly_moved:.2%} of the pixels around the fly changed")
     assert fly_moved > 0.005, "the fly did not move in the static client"
     pg.close()
+
+
+def test_live_recording_and_unknown_runs_export(server):
+    api = server["api"]
+    r = api.get("/recording/export.viser", params={"speed": 1.0, "fps": 10})
+    assert r.status_code == 200 and len(r.content) > 1000
+    assert r.headers["content-disposition"].endswith('recording.viser"')
+    missing = api.get("/runs/no-such-run/export.viser")
+    assert missing.status_code == 404 and missing.json()["field"] == "run_id"
+    assert api.get("/runs/x/export.viser", params={"speed": 0}).status_code == 422
