@@ -2,12 +2,15 @@
 
 `hover` at `max` speed in a real `flycore serve`: its achieved real-time factor with no
 viewer (`--no-viewer`) against the same with the viewer streaming to one headless
-Chromium (Debian's `chromium`, Playwright); and the server process's CPU (the session is
+Chromium (Debian's `chromium`, Playwright) at the lowest CPU priority (`nice 19`: it
+stands for a user's browser, which runs on the user's machine, not the server's; its
+software WebGL alone takes a core or two here); and the server process's CPU (the session is
 a process of its own, so this is the cost of the REST API plus the viewer's streaming:
 poses at 40 Hz, the eye at 10 Hz, plots at 5 Hz). Each configuration runs `repeats`
 times, alternating; medians and spreads (max − min) are printed.
 
-Run: ``.venv/bin/python -m flycore.benchmarks.viewer [--seconds 10] [--repeats 3] [--json]``
+Run: ``.venv/bin/python -m flycore.benchmarks.viewer [--seconds 10] [--repeats 3]
+[--nice 19] [--json]``
 (needs /usr/bin/chromium and the `playwright` package of the test extra).
 """
 
@@ -41,7 +44,16 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / TICK
 
 
-def _measure(viewer: bool, seconds: float, data_dir: str) -> dict:
+def _niced_browser(folder: str, nice: int) -> str:
+    """A launcher that runs chromium at niceness `nice` (its children inherit it)."""
+    path = os.path.join(folder, "chromium")
+    with open(path, "w") as f:
+        f.write(f'#!/bin/sh\nexec nice -n {nice} {CHROMIUM} "$@"\n')
+    os.chmod(path, 0o755)
+    return path
+
+
+def _measure(viewer: bool, seconds: float, data_dir: str, nice: int = 19) -> dict:
     import httpx
 
     port, viewer_port = _free_port(), _free_port()
@@ -70,7 +82,9 @@ def _measure(viewer: bool, seconds: float, data_dir: str) -> dict:
             log.seek(0)
             url = log.read().split("viewer ")[1].split()[0]
             play = sync_playwright().start()
-            browser = play.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            browser = play.chromium.launch(
+                executable_path=_niced_browser(data_dir, nice) if nice else CHROMIUM,
+                args=ARGS)
             page = browser.new_page(viewport={"width": 1280, "height": 800})
             page.set_default_timeout(120_000)
             page.goto(url)
@@ -81,7 +95,8 @@ def _measure(viewer: bool, seconds: float, data_dir: str) -> dict:
         time.sleep(seconds)
         s1, w1, c1 = api.get("/state").json()["t"], time.perf_counter(), \
             _cpu_seconds(proc.pid)
-        return {"rtf": (s1 - s0) / (w1 - w0), "server_cpu": (c1 - c0) / (w1 - w0)}
+        return {"rtf": (s1 - s0) / (w1 - w0), "server_cpu": (c1 - c0) / (w1 - w0),
+                "load": os.getloadavg()[0]}
     finally:
         if browser is not None:
             browser.close()
@@ -92,7 +107,7 @@ def _measure(viewer: bool, seconds: float, data_dir: str) -> dict:
         proc.wait(60)
 
 
-def bench_viewer(seconds: float = 10.0, repeats: int = 3) -> dict:
+def bench_viewer(seconds: float = 10.0, repeats: int = 3, nice: int = 19) -> dict:
     """Real-time factors and server CPU (fraction of one core) without and with a viewer
     streaming to one headless browser; medians and spreads over `repeats` alternations."""
     import statistics
@@ -101,7 +116,7 @@ def bench_viewer(seconds: float = 10.0, repeats: int = 3) -> dict:
     with tempfile.TemporaryDirectory() as data:
         for _ in range(repeats):
             for viewer in (False, True):
-                runs[viewer].append(_measure(viewer, seconds, data))
+                runs[viewer].append(_measure(viewer, seconds, data, nice))
 
     def med(viewer, key):
         xs = [r[key] for r in runs[viewer]]
@@ -109,13 +124,13 @@ def bench_viewer(seconds: float = 10.0, repeats: int = 3) -> dict:
 
     out = {}
     for viewer, name in ((False, "no_viewer"), (True, "one_browser")):
-        for key in ("rtf", "server_cpu"):
+        for key in ("rtf", "server_cpu", "load"):
             m, spread = med(viewer, key)
             out[f"{key}_{name}"] = m
             out[f"{key}_{name}_spread"] = spread
     out["rtf_ratio"] = out["rtf_one_browser"] / out["rtf_no_viewer"]
     out["streaming_cpu"] = out["server_cpu_one_browser"] - out["server_cpu_no_viewer"]
-    out["seconds"], out["repeats"] = seconds, repeats
+    out["seconds"], out["repeats"], out["browser_nice"] = seconds, repeats, nice
     return out
 
 
@@ -123,9 +138,10 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seconds", type=float, default=10.0, help="wall seconds measured")
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--nice", type=int, default=19, help="the browser's niceness (0: none)")
     p.add_argument("--json", action="store_true")
     a = p.parse_args()
-    r = bench_viewer(a.seconds, a.repeats)
+    r = bench_viewer(a.seconds, a.repeats, a.nice)
     if a.json:
         print(json.dumps(r, indent=2))
     else:
