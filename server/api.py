@@ -308,8 +308,8 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
 
     @sim.get("/recording/export.viser",
              responses={200: {"content": {"application/octet-stream": {}}}})
-    def recording_export(speed: float = Query(0.05, gt=0, le=10, description="×"),
-                         fps: float = Query(40.0, gt=0, le=120)):
+    def recording_export(speed: float = Query(0.05, ge=1e-3, le=10, description="×"),
+                         fps: float = Query(40.0, ge=1, le=120)):
         """The live recording as a `.viser` 3-D recording (see `/runs/{id}/export.viser`)."""
         path = Path(tempfile.mkstemp(suffix=".parquet", dir=tmp_dir)[1])
         try:
@@ -377,8 +377,8 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
 
     @headless.get("/runs/{run_id}/export.viser",
                   responses={200: {"content": {"application/octet-stream": {}}}})
-    def run_export(run_id: str, speed: float = Query(0.05, gt=0, le=10, description="×"),
-                   fps: float = Query(40.0, gt=0, le=120)):
+    def run_export(run_id: str, speed: float = Query(0.05, ge=1e-3, le=10, description="×"),
+                   fps: float = Query(40.0, ge=1, le=120)):
         """The run as a `.viser` 3-D recording; play it in viser's static client at
         ``/replay/?playbackPath=/runs/{id}/export.viser`` (docs/viewer.md)."""
         _run(run_id)

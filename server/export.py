@@ -49,15 +49,17 @@ def export_viser(scenario: Scenario, columns: dict[str, np.ndarray], out: Path,
 
     from flycore.plant import FlyModel
 
-    if not (speed > 0 and fps > 0):
-        raise ValueError("speed and fps must be positive")
+    if not (speed > 0 and 1 <= fps <= 1000):
+        raise ValueError(f"speed ({speed:g}) must be positive and fps ({fps:g}) within 1–1000")
     replay = Replay(scenario, columns, "export")
+    span = replay.end - replay.start
+    frames = span * fps / speed + 1  # counted before any division can overflow
+    if not frames <= MAX_FRAMES:
+        raise ValueError(f"{span:.3g} s at speed {speed:g}× and {fps:g} frames/s is "
+                         f"{frames:.3g} frames (at most {MAX_FRAMES}): raise the speed or "
+                         "lower the frame rate")
     dt = speed / fps  # simulated seconds per frame
-    times = np.arange(replay.start, replay.end + dt / 2, dt)
-    if len(times) > MAX_FRAMES:
-        raise ValueError(f"{replay.end - replay.start:.3g} s at speed {speed:g}× and {fps:g} "
-                         f"frames/s is {len(times)} frames (at most {MAX_FRAMES}): raise "
-                         "the speed or lower the frame rate")
+    times = replay.start + dt * np.arange(int(span / dt + 0.5) + 1)
     quiet = contextlib.redirect_stdout(io.StringIO())  # viser prints a banner, unasked
     with quiet:
         server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)

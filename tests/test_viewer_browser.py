@@ -283,3 +283,13 @@ def test_live_recording_and_unknown_runs_export(server):
     missing = api.get("/runs/no-such-run/export.viser")
     assert missing.status_code == 404 and missing.json()["field"] == "run_id"
     assert api.get("/runs/x/export.viser", params={"speed": 0}).status_code == 422
+
+
+def test_front_page_embeds_the_viewer(server, browser):
+    pg = browser.new_page(viewport={"width": 1300, "height": 900})
+    pg.set_default_timeout(SLOW)
+    pg.goto(f"http://127.0.0.1:{server['port']}/")
+    frame = pg.frame_locator("iframe#viewer")
+    frame.get_by_text("scenario tunnel").wait_for()  # the viewer, live, inside the page
+    assert frame.get_by_role("tab", name="Controller").count() == 1
+    pg.close()
