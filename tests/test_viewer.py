@@ -142,11 +142,18 @@ def test_sliders_come_from_the_schema_with_its_bounds_or_a_span_around_the_value
     # angle_threshold: Field(gt=0, le=π/2) is a usable span, so the slider is the schema's.
     a = specs["tunnel.angle_threshold"]
     assert a.lo > 0 and a.hi == pytest.approx(math.pi / 2)
-    # a gain bounded only by ±1e4: ±3× its value (0.008 → −0.016 … 0.032).
-    from flycore.control import AngularRateConfig
+    # a field bounded only by ±1e4 gets ±3× its value (0.008 → −0.016 … 0.032); one with
+    # a documented span (±1, a usable slider) gets that span.
+    from pydantic import BaseModel, Field
 
-    lo, hi, step = slider_range(0.008, AngularRateConfig.model_fields["gain_pitch"])
+    class Gains(BaseModel):
+        wide: float = Field(0.0, ge=-1e4, le=1e4)
+        documented: float = Field(0.0, ge=-1.0, le=1.0)
+
+    lo, hi, _ = slider_range(0.008, Gains.model_fields["wide"])
     assert (lo, hi) == pytest.approx((-0.016, 0.032))
+    lo, hi, _ = slider_range(0.008, Gains.model_fields["documented"])
+    assert (lo, hi) == (-1.0, 1.0)
     for s in specs.values():
         if s.kind == "number":
             from flycore_server.gain_panel import get_path
