@@ -250,28 +250,36 @@ def test_exported_viser_file_plays_in_the_static_client(server, browser, page, t
     pg.goto(f"{base}/replay/?playbackPath={base}/runs/{run_id}/export.viser")
     pg.wait_for_selector("canvas")
     pg.get_by_text("Software WebGL").wait_for()  # the client has started rendering
-    # The fly sits at the middle of the picture (the export's camera looks at it): its
-    # wings beating change pixels there while the grid around it stays as it was (a
-    # change of the client's render resolution would change both).
-    frames, fly_moved = [], 0.0
-    for _ in range(40):
-        time.sleep(0.8)
-        frames.append(_shot(pg))
-        if len(frames) < 2:
-            continue
-        d = np.abs(frames[-1] - frames[-2]).sum(axis=2) > 30
-        h, w = d.shape
-        box = np.zeros_like(d)
-        box[h // 2 - 80:h // 2 + 80, w // 2 - 100:w // 2 + 100] = True
-        if d[~box].mean() < 1e-3:
-            fly_moved = max(fly_moved, d[box].mean())
-        if fly_moved > 0.005:
-            break
+    clock = pg.locator("input[class*='NumberInput']").first  # the player's time box
+
+    def still_at(t: float) -> np.ndarray:
+        """Seek the player to t s (which pauses it) and wait for a steady picture."""
+        clock.fill(f"{t}")
+        prev = None
+        for _ in range(30):
+            time.sleep(1.0)
+            cur = _shot(pg)[:-50]  # without the player's bar (its time box changes)
+            if prev is not None and (np.abs(cur - prev).sum(axis=2) > 30).mean() < 1e-4:
+                return cur
+            prev = cur
+        raise AssertionError("the static client's picture never settled")
+
+    # 0.04 s of flight at 0.02× plays in 2 s; a 200 Hz wingbeat beats 4 times a second of
+    # playback, so 0.125 s later the wings are at the other end of their stroke.
+    a, b = still_at(0.5), still_at(0.625)
     from PIL import Image
 
-    Image.fromarray(frames[-1].astype(np.uint8)).save(tmp_path / "static_client.png")
-    print(f"static client: {fly_moved:.2%} of the pixels around the fly changed")
-    assert fly_moved > 0.005, "the fly did not move in the static client"
+    Image.fromarray(a.astype(np.uint8)).save(tmp_path / "static_client_a.png")
+    Image.fromarray(b.astype(np.uint8)).save(tmp_path / "static_client_b.png")
+    d = np.abs(b - a).sum(axis=2) > 30
+    h, w = d.shape
+    box = np.zeros_like(d)  # the fly sits at the middle: the export's camera looks at it
+    box[h // 2 - 80:h // 2 + 80, w // 2 - 100:w // 2 + 100] = True
+    print(f"static client: {d[box].mean():.2%} of the pixels around the fly changed, "
+          f"{d[~box].mean():.3%} elsewhere")
+    assert d[box].mean() > 0.005, "the fly did not move in the static client"
+    # the change is the fly's (its wings and force arrow), not the whole picture's
+    assert d[box].mean() > 10 * d[~box].mean()
     pg.close()
 
 
