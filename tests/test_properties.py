@@ -42,6 +42,17 @@ def bounded_fields(model: type[BaseModel], prefix: str = ""):
 FIELDS = list(bounded_fields(Scenario))
 
 
+def document_with(path: str, value) -> dict:
+    """A scenario document that sets only the dotted `path` to `value`."""
+    doc: dict = {}
+    node = doc
+    *parents, leaf = path.split(".")
+    for key in parents:
+        node = node.setdefault(key, {})
+    node[leaf] = value
+    return doc
+
+
 def test_the_schema_documents_ranges_for_its_numbers():
     print(f"{len(FIELDS)} bounded float fields, e.g. {FIELDS[:3]}")
     assert len(FIELDS) > 30
@@ -53,12 +64,7 @@ def test_values_outside_a_fields_range_are_refused_naming_it(field, frac, side):
     path, lo, hi = field
     span = max(hi - lo, 1e-9)
     value = hi + (1 + frac) * span if side > 0 else lo - (1 + frac) * span
-    doc = {}
-    node = doc
-    *parents, leaf = path.split(".")
-    for key in parents:
-        node = node.setdefault(key, {})
-    node[leaf] = value
+    doc = document_with(path, value)
     with pytest.raises(ScenarioError) as err:
         validate(doc)
     assert path in str(err.value)
@@ -68,12 +74,7 @@ def test_values_outside_a_fields_range_are_refused_naming_it(field, frac, side):
 @given(st.sampled_from(FIELDS), st.sampled_from([math.nan, math.inf, -math.inf]))
 def test_non_finite_values_are_refused_naming_the_field(field, value):
     path = field[0]
-    doc: dict = {}
-    node = doc
-    *parents, leaf = path.split(".")
-    for key in parents:
-        node = node.setdefault(key, {})
-    node[leaf] = value
+    doc = document_with(path, value)
     with pytest.raises(ScenarioError) as err:
         validate(doc)
     assert path in str(err.value)
