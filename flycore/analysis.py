@@ -336,6 +336,11 @@ class _Loop:
         self.i_win = len(names)
         if self.window > 0:
             names += ["vx_win", "vy_win", "vz_win", "z_win"]
+        # sensing.rate_window: the same delay on each rate estimate.
+        self.rate_window = cfg.sensing.rate_window
+        self.i_rwin = len(names)
+        if self.rate_window > 0:
+            names += ["roll_rate_win", "pitch_rate_win", "yaw_rate_win"]
         self.i_int = len(names)
         names += ["int_pitch", "int_yaw", "int_roll", "int_forward", "int_lateral",
                   "int_vertical", "int_altitude"]
@@ -343,12 +348,19 @@ class _Loop:
         self.n = len(names)
         self.rate_bias = np.zeros(3)  # constant error of the (roll, pitch, yaw) estimates
 
-    def rates_est(self, x: np.ndarray) -> np.ndarray:
+    def rates_filtered(self, x: np.ndarray) -> np.ndarray:
+        """The rate estimates out of their filter, before any window."""
         a, b, c, d = self.rate_filter
         out = np.empty(3)
         for k in range(3):
             s = x[self.i_rate + k * self.nf: self.i_rate + (k + 1) * self.nf]
             out[k] = c @ s + d * x[3 + k]
+        return out
+
+    def rates_est(self, x: np.ndarray) -> np.ndarray:
+        out = self.rates_filtered(x)
+        if self.rate_window > 0:
+            out = 2.0 * x[self.i_rwin: self.i_rwin + 3] - out
         return out + self.rate_bias
 
     def commands(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -419,6 +431,10 @@ class _Loop:
             xi = x[self.i_win: self.i_win + 4]
             dx[self.i_win: self.i_win + 4] = (x[self.i_vel: self.i_vel + 4] - xi) / (
                 self.window / 4.0)
+        if self.rate_window > 0:
+            xi = x[self.i_rwin: self.i_rwin + 3]
+            dx[self.i_rwin: self.i_rwin + 3] = (self.rates_filtered(x) - xi) / (
+                self.rate_window / 4.0)
         dx[self.i_int: self.i_int + 7] = integrand
         return dx, modes
 

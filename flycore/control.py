@@ -29,6 +29,7 @@ from flycore.signals import bounded, evaluate
 
 Gain = float
 TRANSLATIONAL = ("forward_velocity", "lateral_velocity", "vertical_velocity", "altitude")
+RATES = ("roll_rate", "pitch_rate", "yaw_rate")
 
 
 class _Config(BaseModel):
@@ -183,6 +184,12 @@ class Sensing(_Config):
     # percept is visual, integrated over tens of ms (EMD delay 35 ms, paper Eq. 15), so it
     # carries no wingbeat-frequency ripple for the derivative terms of Eq. 32 to amplify.
     translation_window: float = Field(0.0, ge=0, le=0.1, description="s")
+    # Beyond the paper (docs/control.md): the same one-wingbeat average on the rate
+    # estimates, 0 = off. Flies adjust their wing kinematics once per stroke (the steering
+    # muscles fire phase-locked, once per wingbeat: Heide & Götz 1996; Lindsay et al.
+    # 2017), so what reaches the rate law is the wingbeat's mean, not its within-stroke
+    # ripple; without it that ripple sustains a limit cycle in the ideal-rate presets.
+    rate_window: float = Field(0.0, ge=0, le=0.1, description="s")
 
 
 class ControllerConfig(_Config):
@@ -348,6 +355,7 @@ class FlightController:
         self.tunnel = TunnelControl(config.tunnel)
         self.rate_integral = [0.0, 0.0, 0.0]  # ∫(ω* − ω) dt for pitch, yaw, roll (rad)
         self.history: list[list[float]] = []  # last translational estimates (window)
+        self.rate_history: list[list[float]] = []  # last rate estimates (rate_window)
         self.reference = SetpointFilter()  # angular_rate.command_filter
         self.signals: dict[str, float] = {}
 
@@ -361,7 +369,7 @@ class FlightController:
     def step(self, t: float, est: dict, dt: float) -> ModeCommands:
         """Mode commands at time t (s) from the estimates; dt is the control interval."""
         c = self.config
-        if c.sensing.translation_window > 0:
+        if c.sensing.translation_window > 0 or c.sensing.rate_window > 0:
             est = self._window(est, dt)
         rate = c.angular_rate
         sp_pitch = evaluate(rate.setpoint_pitch_rate, t)
@@ -407,16 +415,22 @@ class FlightController:
 
     def _window(self, est: dict, dt: float) -> dict:
         """The estimates with the translational ones averaged over the last
-        `sensing.translation_window` seconds of control samples."""
-        n = max(1, round(self.config.sensing.translation_window / dt))
-        self.history.append([est[k] for k in TRANSLATIONAL])
-        del self.history[:-n]
-        mean = np.mean(self.history, axis=0)
-        return {**est, **dict(zip(TRANSLATIONAL, mean.tolist(), strict=True))}
+        `sensing.translation_window` seconds of control samples, and the rates over the
+        last `sensing.rate_window`."""
+        out = dict(est)
+        s = self.config.sensing
+        for keys, window, history in ((TRANSLATIONAL, s.translation_window, self.history),
+                                      (RATES, s.rate_window, self.rate_history)):
+            if window > 0:
+                history.append([est[k] for k in keys])
+                del history[:-max(1, round(window / dt))]
+                out.update(zip(keys, np.mean(history, axis=0).tolist(), strict=True))
+        return out
 
     def state_dict(self) -> dict:
         return {
             "history": [list(h) for h in self.history],
+            "rate_history": [list(h) for h in self.rate_history],
             "forward": (self.forward.integral, self.forward.derivative.last),
             "lateral": (self.lateral.integral, self.lateral.derivative.last),
             "vertical": (self.vertical.integral, self.vertical.derivative.last),
@@ -434,6 +448,7 @@ class FlightController:
         self.signals = dict(s["signals"])
         self.rate_integral = list(s["rate_integral"])
         self.history = [list(h) for h in s.get("history", [])]
+        self.rate_history = [list(h) for h in s.get("rate_history", [])]
         self.tunnel.yaw_rate, self.tunnel.position = s["tunnel"]
         if "reference" in s:
             self.reference.x = np.array(s["reference"], dtype=float)

@@ -1,6 +1,6 @@
-"""Blocks added for the paper's sensor chain: the wingbeat window on the translational
-estimates (controller.sensing.translation_window) and the set-point filter
-(controller.angular_rate.command_filter)."""
+"""Blocks added for the paper's sensor chain: the wingbeat windows on the translational
+and rate estimates (controller.sensing.translation_window, rate_window) and the set-point
+filter (controller.angular_rate.command_filter)."""
 
 from __future__ import annotations
 
@@ -52,6 +52,31 @@ def test_one_wingbeat_window_removes_the_wingbeat_ripple_from_the_derivative_ter
           f"raw {raw.min():.3f}..{raw.max():.3f} (hand value 0.1)")
     np.testing.assert_allclose(windowed, 0.1, atol=1e-9)
     assert np.ptp(raw) > 5.0
+
+
+def test_one_wingbeat_rate_window_passes_the_wingbeat_mean_of_the_pitch_rate():
+    """sensing.rate_window: a pitch rate 2 + 16 sin(2π·200 t) + 4 cos(2π·400 t) rad/s
+    (the hovering ripple is ≈ 16 rad/s rms, docs/control.md) sampled at 1 kHz; a unit P
+    law with no set-point commands ⟨φ⟩ = −(the estimate). The 5 ms boxcar leaves the
+    mean, −2 exactly; without it ⟨φ⟩ swings with the ripple."""
+    def run(window: float) -> np.ndarray:
+        cfg = ControllerConfig.model_validate({
+            "sensing": {"rates": "ideal", "rate_window": window},
+            "angular_rate": {"gain_pitch": 1.0}})
+        ctl = FlightController(cfg, LIMITS)
+        dt, out = 1e-3, []
+        for k in range(100):
+            t = k * dt
+            est = {**_estimates(0.0), "pitch_rate": 2.0 + 16.0 * math.sin(
+                2 * math.pi * 200 * t) + 4.0 * math.cos(2 * math.pi * 400 * t)}
+            out.append(ctl.step(t, est, dt).stroke_mean)
+        return np.array(out[5:])
+
+    windowed, raw = run(0.005), run(0.0)
+    print(f"stroke mean: windowed {windowed.min():.6f}..{windowed.max():.6f}, raw "
+          f"{raw.min():.2f}..{raw.max():.2f} (hand value -2)")
+    np.testing.assert_allclose(windowed, -2.0, atol=1e-9)
+    assert np.ptp(raw) > 20.0
 
 
 def _filtered_pitch_setpoint(setpoint: dict, n: int, dt: float = 1e-3) -> np.ndarray:
