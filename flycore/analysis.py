@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import cmath
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -322,6 +323,8 @@ class _Loop:
                 self.rate_filter = _filter_ss(*response_filter(True))
             else:
                 self.rate_filter = _filter_ss([1.0], [hal.response_time_constant, 1.0])
+        elif cfg.sensing.rates == "wingbeat":  # no filter: the wingbeat's net rotation
+            self.rate_filter = (np.zeros((0, 0)), np.zeros(0), np.zeros(0), 1.0)
         else:
             self.rate_filter = _filter_ss([1.0], [self.tau, 1.0])  # Plant.smoothed
         nf = self.rate_filter[0].shape[0]
@@ -336,8 +339,10 @@ class _Loop:
         self.i_win = len(names)
         if self.window > 0:
             names += ["vx_win", "vy_win", "vz_win", "z_win"]
-        # sensing.rate_window: the same delay on each rate estimate.
-        self.rate_window = cfg.sensing.rate_window
+        # sensing.rate_window (or the wingbeat of rates: wingbeat): the same delay on
+        # each rate estimate.
+        self.rate_window = (1.0 / scenario.kinematics.frequency
+                            if cfg.sensing.rates == "wingbeat" else cfg.sensing.rate_window)
         self.i_rwin = len(names)
         if self.rate_window > 0:
             names += ["roll_rate_win", "pitch_rate_win", "yaw_rate_win"]
@@ -384,8 +389,10 @@ class _Loop:
                 ((c.forward_velocity, "pitch", 0), (c.lateral_velocity, "yaw", 1))):
             if block.enabled:
                 e = -v_est[comp]
-                sp[block.axis or default] = (block.gain_p * e + block.gain_d * (-v_dot[comp])
-                                             + block.gain_i * integ[3 + k])
+                out = (block.gain_p * e + block.gain_d * (-v_dot[comp])
+                       + block.gain_i * integ[3 + k])
+                for axis, weight in block.rate_axes(default).items():
+                    sp[axis] = weight * out
                 rates_int[3 + k] = e
         r = c.angular_rate
         modes = np.zeros(5)
@@ -479,6 +486,36 @@ def bias_drift(lp: LinearPlant, scenario: Scenario, bias: tuple[float, float, fl
         x = step @ x
         worst = max(worst, float(np.linalg.norm(x[POS])))
     return worst
+
+
+def settling_time(lp: LinearPlant, scenario: Scenario, velocity: str, band: float = 0.1,
+                  horizon: float = 3.0) -> float:
+    """Time (s) after which a unit step of the ``velocity`` set-point (``vx``, ``vy`` or
+    ``vz``) stays within ±``band`` of it on the linear closed loop; inf if it has not
+    by ``horizon`` or the loop is unstable.
+
+    In the loop's error coordinates a set-point step is the fly starting at −1 m/s from
+    the new set-point with its estimates agreeing (the derivative terms act on the
+    estimate, so the step puts no impulse in them)."""
+    from scipy.linalg import expm
+
+    loop = _Loop(lp, scenario)
+    a = closed_loop(lp, scenario).A
+    if np.max(np.linalg.eigvals(a).real) > 1e-6:
+        return math.inf
+    k = STATE_NAMES.index(velocity)
+    x = np.zeros(loop.n)
+    x[k] = x[loop.i_vel + k] = -1.0
+    if loop.window > 0:
+        x[loop.i_win + k] = -1.0
+    h = 0.002
+    step = expm(a * h)
+    last = 0.0
+    for i in range(1, round(horizon / h) + 1):
+        x = step @ x
+        if abs(x[k]) > band:
+            last = i * h
+    return math.inf if last >= horizon - h else last
 
 
 RATE_AXES = ("roll", "pitch", "yaw")
@@ -694,35 +731,62 @@ def damping_cost(lp: LinearPlant, scenario: Scenario, target: float = 0.5) -> fl
     return float(np.max((lam.real + np.abs(lam.imag) * slope) / (np.abs(lam) + 1.0)))
 
 
-def choose_gains(lp: LinearPlant, scenario: Scenario, keys: list[str], target: float = 0.5,
-                 starts: int = 6, seed: int = 0, bias: tuple[float, float, float] | None = None,
-                 drift_limit: float = 5e-3) -> tuple[dict[str, float], float]:
+def min_damping(lp: LinearPlant, scenario: Scenario) -> float:
+    """The smallest damping ratio −Re λ/|λ| of the closed-loop modes (λ ≠ 0)."""
+    lam = closed_loop(lp, scenario).eigenvalues
+    lam = lam[np.abs(lam) > 1e-6]
+    return float(np.min(-lam.real / np.abs(lam)))
+
+
+def choose_gains(lp: LinearPlant | Sequence[LinearPlant], scenario: Scenario,
+                 keys: list[str], target: float = 0.5, starts: int = 6, seed: int = 0,
+                 bias: tuple[float, float, float] | None = None, drift_limit: float = 5e-3,
+                 bounds: dict[str, tuple[float, float]] | None = None,
+                 settle: dict[str, float] | None = None
+                 ) -> tuple[dict[str, float], float]:
     """Gains (``block.name`` keys of the controller) that maximise the closed-loop
     damping margin (:func:`damping_cost`), each keeping the sign it has in ``scenario``.
 
     Nelder–Mead on log|gain| from the scenario's gains and ``starts − 1`` random
     restarts (×e^N(0,1)); returns (gains, minimum damping ratio). ``scenario`` is left
-    with the best gains. With ``bias`` (rad/s, roll/pitch/yaw estimate error) the cost
-    also penalises a :func:`bias_drift` beyond ``drift_limit`` (m).
+    with the best gains. ``lp`` may be several plants (hover and forward flight, say):
+    the worst of them counts. With ``bias`` (rad/s, roll/pitch/yaw estimate error) the
+    cost also penalises a :func:`bias_drift` on the first plant beyond ``drift_limit``
+    (m). ``bounds`` holds |gain| of a key within (low, high): the linear model leaves
+    out the wingbeat, and a rate law with almost no proportional term, which it may
+    accept, lets the nonlinear fly tumble. ``settle`` maps a velocity (``vx``, ``vy``,
+    ``vz``) to the longest :func:`settling_time` (s) of its set-point step on each plant:
+    damping alone is maximised by slow loops.
     """
     from scipy.optimize import minimize
 
+    plants = [lp] if isinstance(lp, LinearPlant) else list(lp)
     x0 = np.array([getattr(getattr(scenario.controller, k.split(".")[0]), k.split(".")[1])
                    for k in keys], dtype=float)
     if np.any(x0 == 0.0):
         raise ValueError("choose_gains needs a non-zero starting value (its sign) for "
                          + ", ".join(k for k, v in zip(keys, x0, strict=True) if v == 0))
     sign, y0 = np.sign(x0), np.log(np.abs(x0))
+    lo = np.array([math.log((bounds or {}).get(k, (1e-11, 0))[0]) for k in keys])
+    hi = np.array([math.log(b[1]) if (b := (bounds or {}).get(k)) else 9.0 for k in keys])
 
     def apply(y):
-        for k, s, v in zip(keys, sign, y, strict=True):
-            _set_gain(scenario, k, s * math.exp(min(max(v, -25.0), 9.0)))
+        for k, s, v in zip(keys, sign, np.clip(y, lo, hi), strict=True):
+            _set_gain(scenario, k, s * math.exp(v))
 
     def cost(y):
-        apply(y)
-        c = damping_cost(lp, scenario, target)
+        try:
+            apply(y)
+        except ValueError:  # outside a gain's documented range (pydantic's error)
+            return 10.0
+        # Outside `bounds` the clipped gains are used, plus a slope back inside.
+        c = max(damping_cost(p, scenario, target) for p in plants)
+        c += float(np.sum(np.maximum(lo - y, 0.0) + np.maximum(y - hi, 0.0)))
+        for v, limit in (settle or {}).items():  # 0.1 s too slow costs as Δζ ≈ 0.1
+            for p in plants:
+                c += min(1.0, max(0.0, settling_time(p, scenario, v) - limit))
         if bias is not None:  # 1 mm beyond the limit costs as much as Δζ ≈ 0.01
-            drift = bias_drift(lp, scenario, bias)
+            drift = bias_drift(plants[0], scenario, bias)
             c += 1.0 if math.isinf(drift) else 10.0 * max(0.0, drift - drift_limit)
         return c
 
@@ -735,8 +799,6 @@ def choose_gains(lp: LinearPlant, scenario: Scenario, keys: list[str], target: f
         if best is None or res.fun < best.fun:
             best = res
     apply(best.x)
-    lam = closed_loop(lp, scenario).eigenvalues
-    lam = lam[np.abs(lam) > 1e-6]
     gains = {k: float(getattr(getattr(scenario.controller, k.split(".")[0]), k.split(".")[1]))
              for k in keys}
-    return gains, float(np.min(-lam.real / np.abs(lam)))
+    return gains, min(min_damping(p, scenario) for p in plants)

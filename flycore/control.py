@@ -99,10 +99,23 @@ class VelocityConfig(_Config):
     gain_i: Gain = _gain(0.0, "(rad/s per m)", 1e4)
     setpoint: VelocitySetPoint = 0.0
     # The rate set-point it drives. The paper steers lateral velocity through yaw; in
-    # forward flight a yaw turns the heading but not the velocity, and banking (roll)
-    # is what redirects it — `roll` makes that choice available.
-    axis: Literal["pitch", "yaw", "roll"] | None = Field(
+    # forward flight a yaw turns the heading but not the velocity, and banking is what
+    # redirects it. `roll` drives the body roll rate; with the body pitched up by β that
+    # axis is tilted β from the horizontal, so a body roll turns the heading too (by
+    # sin β of it). `bank` drives a rotation about the horizontal forward axis:
+    # body roll cos β and body yaw −sin β of the set-point (docs/conventions.md axes).
+    axis: Literal["pitch", "yaw", "roll", "bank"] | None = Field(
         None, description="rate set-point driven (default: pitch forward, yaw lateral)")
+    body_angle_deg: float = Field(45.0, ge=0.0, le=90.0, allow_inf_nan=False,
+                                  description="β of axis: bank (degrees)")
+
+    def rate_axes(self, default: str) -> dict[str, float]:
+        """The body-rate set-points one unit of this loop's output drives."""
+        axis = self.axis or default
+        if axis == "bank":
+            b = math.radians(self.body_angle_deg)
+            return {"roll": math.cos(b), "yaw": -math.sin(b)}
+        return {axis: 1.0}
 
 
 class ThrottleConfig(_Config):
@@ -165,7 +178,12 @@ class TunnelConfig(_Config):
 class Sensing(_Config):
     """Where each controller's estimate comes from."""
 
-    rates: Literal["halteres", "ideal"] = "halteres"
+    # `wingbeat`: ideal too, but the body's net rotation over the last wingbeat (from its
+    # attitude at the control samples) instead of the low-passed rate: the wingbeat's
+    # ripple cancels exactly, with half a wingbeat of lag and no low-pass, and the
+    # rotation the ripple's coning adds (a net turn with no mean rate) is seen, as the
+    # eye sees it in the image motion (docs/control.md).
+    rates: Literal["halteres", "ideal", "wingbeat"] = "halteres"
     # The paper leaves the source of the perceived velocities open. `visual`: the forward
     # velocity is the translation neuron's `forward_flow` over `forward_flow_gain`
     # (measured by flycore.calibration.forward_flow_gain in the scene); lateral stays ideal.
@@ -381,14 +399,18 @@ class FlightController:
         ref = dict(sp)
         if rate.command_filter == "paper":
             ref = dict(zip(sp, self.reference.step(list(sp.values()), dt), strict=True))
+        bank_yaw = 0.0  # the yaw part of a banking turn, kept under the tunnel's steering
         for block, default in ((self.forward, "pitch"), (self.lateral, "yaw")):
             if block.config.enabled:
                 rate_sp, target = block.step(t, est, dt)
-                sp[block.config.axis or default] = ref[block.config.axis or default] = rate_sp
+                for axis, weight in block.config.rate_axes(default).items():
+                    sp[axis] = ref[axis] = weight * rate_sp
+                    if axis == "yaw" and block.config.axis == "bank":
+                        bank_yaw = weight * rate_sp
                 sig[f"setpoint_{block.estimate}"] = target
         sp_pitch, sp_yaw, sp_roll = sp["pitch"], sp["yaw"], sp["roll"]
         if c.tunnel.enabled:
-            sp_yaw = ref["yaw"] = self.tunnel.step(est, dt)
+            sp_yaw = ref["yaw"] = self.tunnel.step(est, dt) + bank_yaw
             sig["estimate_lateral_position"] = self.tunnel.lateral_position(est, dt)
         modes = ModeCommands()
         if rate.enabled:

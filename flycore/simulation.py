@@ -26,7 +26,7 @@ from flycore.motion_vision import Vision
 from flycore.perturbations import compile_pulses
 from flycore.plant import OUT_OMEGA, Divergence, Plant
 from flycore.recorder import Recorder
-from flycore.rotations import exp_so3, named_rates
+from flycore.rotations import exp_so3, log_so3, named_rates
 from flycore.scenario import Scenario, ScenarioError
 
 STATE_COLUMNS = [
@@ -134,6 +134,7 @@ class Simulation:
             self.columns += VISION_COLUMNS
         self.controller = controller
         self.estimates: dict[str, float] = {}
+        self.attitudes: list[np.ndarray] = []  # last wingbeat's (sensing.rates: wingbeat)
         if scenario.controller is not None or controller is not None:
             cfg = scenario.controller
             if cfg is not None and cfg.sensing.rates == "halteres" and self.halteres is None:
@@ -257,7 +258,22 @@ class Simulation:
         sensing = self.scenario.controller.sensing if self.scenario.controller else None
         if sensing is not None and sensing.velocity == "visual":
             est["forward_velocity"] = self.visual["forward_flow"] / sensing.forward_flow_gain
+        if sensing is not None and sensing.rates == "wingbeat":
+            est["roll_rate"], est["pitch_rate"], est["yaw_rate"] = self._wingbeat_rates()
         return est
+
+    def _wingbeat_rates(self) -> np.ndarray:
+        """Named body rates of the net rotation over the last wingbeat (1/f₀, in control
+        samples): log(R(t − T)ᵀ R(t)) / T, in the body frame."""
+        period = self.control_period * self.plant.dt
+        n = max(1, round(1.0 / (self.plant.f0 * period)))
+        self.attitudes.append(exp_so3(self.plant.skel.getPositions()[0:3]))
+        del self.attitudes[:-(n + 1)]
+        first = self.attitudes[0]
+        span = (len(self.attitudes) - 1) * period
+        if span == 0:
+            return np.zeros(3)
+        return named_rates(log_so3(first.T @ self.attitudes[-1]) / span)
 
     def _control(self) -> None:
         est = self.perceived()
@@ -365,6 +381,7 @@ class Simulation:
 
     def _block_states(self) -> dict:
         out = {"error": self.error, "estimates": dict(self.estimates),
+               "attitudes": [a.copy() for a in self.attitudes],
                "visual": dict(self.visual),
                "rngs": {k: g.bit_generator.state for k, g in self.rngs.items()}}
         if self.vision is not None:
@@ -378,6 +395,7 @@ class Simulation:
     def _restore_blocks(self, states: dict) -> None:
         self.error = states["error"]
         self.estimates = states["estimates"]
+        self.attitudes = states.get("attitudes", [])
         self.visual = states["visual"]
         for k, state in states["rngs"].items():
             self.rngs[k].bit_generator.state = state

@@ -150,3 +150,28 @@ def test_a_user_controller_plugs_in_without_touching_the_core():
     assert len(sim.recorder) == len(first) - 10
     sim.advance(0.005)
     np.testing.assert_array_equal(sim.recorder.array(), first)
+
+
+@pytest.mark.parametrize("beta_deg", [30.0, 45.0, 60.0])
+def test_bank_axis_is_the_horizontal_forward_axis_of_a_pitched_body(beta_deg):
+    """lateral_velocity.axis: bank drives body roll and yaw rates whose rotation axis,
+    with the body pitched up by β (docs/conventions.md: named roll, yaw = FLU x, z), is
+    the world's horizontal forward axis: a banking turn that leaves the heading alone.
+    axis: roll instead tilts the axis β out of the horizontal, turning the heading by
+    sin β of the command (hand values)."""
+    from flycore.rotations import rotation_from_euler
+
+    beta = math.radians(beta_deg)
+    r = rotation_from_euler(0.0, beta, 0.0)
+    world = {}
+    for axis in ("bank", "roll"):
+        c = controller(lateral_velocity={"enabled": True, "axis": axis, "gain_p": -1.0,
+                                         "body_angle_deg": beta_deg})
+        c.step(0.0, ZERO | {"lateral_velocity": 0.5}, 1e-3)  # ω* = −1·(0 − 0.5) = 0.5
+        s = c.signals
+        body = np.array([s["setpoint_roll_rate"], -s["setpoint_pitch_rate"],
+                         s["setpoint_yaw_rate"]])
+        world[axis] = r @ body
+    np.testing.assert_allclose(world["bank"], [0.5, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(world["roll"], [0.5 * math.cos(beta), 0.0,
+                                               0.5 * math.sin(beta)], atol=1e-12)
