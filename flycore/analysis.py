@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flycore.kinematics import MODE_NAMES, ModeCommands
-from flycore.plant import FlyModel, Plant
+from flycore.plant import OUT_OMEGA, FlyModel, Plant
 from flycore.rotations import euler_zyx, exp_so3, rotation_from_euler
 from flycore.scenario import Scenario
 
@@ -102,6 +102,25 @@ class LinearPlant:
     body_angle: float
     frequency: float
     derivatives: dict = field(default_factory=dict)
+    forward_speed: float = 0.0  # m/s along the heading at the reference
+    # (3, 14) haltere_feedthrough: the body ripple the Coriolis estimators rectify, per
+    # unit of STATE_NAMES[:9] and of the modes; None = not measured (estimator exact).
+    feedthrough: np.ndarray | None = None
+
+    def heading_row(self) -> np.ndarray:
+        """(3,) ∂heading/∂(roll, pitch, yaw attitude states): the change of the ZYX yaw
+        angle (the heading the controller's velocities are resolved in) per rad of
+        body-frame rotation from the reference. A rotation about the dorsal axis of a
+        body pitched up by β turns the heading by 1/cos β as much (its long axis swings
+        sideways by the whole angle, its horizontal projection is cos β long)."""
+        r0 = rotation_from_euler(0.0, self.body_angle, 0.0)
+        row = np.empty(3)
+        for i in range(3):
+            e = np.zeros(3)
+            e[i] = 1e-6
+            row[i] = (euler_zyx(r0 @ exp_so3(NAMED @ e))[2]
+                      - euler_zyx(r0 @ exp_so3(NAMED @ -e))[2]) / 2e-6
+        return row
 
     def modes(self, rows: list[str] | None = None) -> np.ndarray:
         """Eigenvalues (1/s) of A, or of the sub-block on the named states."""
@@ -263,7 +282,8 @@ def linearize(scenario: Scenario, trim: bool = True, forward_speed: float = 0.0
         b_mat[[3, 4, 5, 0, 1, 2], k] = b_cols[k]
     lp = LinearPlant(a_mat, b_mat, u0, residual,
                      float(probe.model.total_mass), mm,
-                     math.radians(scenario.initial.body_angle_deg), probe.f0)
+                     math.radians(scenario.initial.body_angle_deg), probe.f0,
+                     forward_speed=float(forward_speed))
     for i, row in enumerate(STATE_NAMES[:6]):
         for j, col_name in enumerate(STATE_NAMES[:9]):
             lp.derivatives[(f"d{row}/dt", col_name)] = float(a_mat[i, j])
@@ -318,6 +338,10 @@ class _Loop:
         names = list(STATE_NAMES)
         self.tau = cfg.sensing.time_constant
         hal = scenario.halteres
+        # The Coriolis estimators' response to the wing commands' ripple, where measured.
+        self.feedthrough = np.zeros((3, 14))
+        if cfg.sensing.rates == "halteres" and not hal.ideal and lp.feedthrough is not None:
+            self.feedthrough = np.asarray(lp.feedthrough, dtype=float)
         if cfg.sensing.rates == "halteres" and not (hal.ideal and not hal.ideal_filter):
             if hal.response == "paper":
                 self.rate_filter = _filter_ss(*response_filter(True))
@@ -346,12 +370,20 @@ class _Loop:
         self.i_rwin = len(names)
         if self.rate_window > 0:
             names += ["roll_rate_win", "pitch_rate_win", "yaw_rate_win"]
+        # sensing.sideslip_*: the lateral-velocity estimate through G(s)/G(0).
+        self.slip = (cfg.sensing.sideslip_roll, cfg.sensing.sideslip_yaw)
+        self.i_slip = len(names)
+        self.slip_filter = _filter_ss(*response_filter(True))
+        if any(self.slip):
+            names += [f"slip_filter{k}" for k in range(self.slip_filter[0].shape[0])]
+        self.slip_in = 0.0  # its input at the last commands() call
         self.i_int = len(names)
         names += ["int_pitch", "int_yaw", "int_roll", "int_forward", "int_lateral",
                   "int_vertical", "int_altitude"]
         self.names = names
         self.n = len(names)
         self.rate_bias = np.zeros(3)  # constant error of the (roll, pitch, yaw) estimates
+        self.speed, self.heading = lp.forward_speed, lp.heading_row()
 
     def rates_filtered(self, x: np.ndarray) -> np.ndarray:
         """The rate estimates out of their filter, before any window."""
@@ -368,12 +400,23 @@ class _Loop:
             out = 2.0 * x[self.i_rwin: self.i_rwin + 3] - out
         return out + self.rate_bias
 
+    def translational(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(vx, vy, vz, z) estimates before any window, and their rates: the world
+        velocity low-passed (Plant.smoothed), resolved in the current heading. About
+        forward flight at U the heading-frame lateral velocity is v_y − U ψ_h (ψ_h the
+        heading change): a turn makes the forward speed look like sideslip."""
+        lp_est = x[self.i_vel: self.i_vel + 4].copy()  # low-passed vx, vy, vz, z
+        lp_dot = (x[[0, 1, 2, 11]] - lp_est) / self.tau
+        if self.speed:
+            lp_est[1] -= self.speed * (self.heading @ x[ATT])
+            lp_dot[1] -= self.speed * (self.heading @ x[RATE])
+        return lp_est, lp_dot
+
     def commands(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(modes (5,), integrand (7,)) at state x."""
         c = self.cfg
         est_rates = self.rates_est(x)
-        lp_est = x[self.i_vel: self.i_vel + 4]  # low-passed vx, vy, vz, z
-        lp_dot = (x[[0, 1, 2, 11]] - lp_est) / self.tau
+        lp_est, lp_dot = self.translational(x)
         if self.window > 0:
             h = self.window / 4.0
             xi = x[self.i_win: self.i_win + 4]
@@ -382,6 +425,12 @@ class _Loop:
         else:
             est4, dot4 = lp_est, lp_dot
         v_est, z_est, v_dot, z_dot = est4[:3], est4[3], dot4[:3], dot4[3]
+        if any(self.slip):
+            a, b, c_, d = self.slip_filter
+            xs = x[self.i_slip: self.i_slip + a.shape[0]]
+            self.slip_in = v_est[1]
+            v_slip = c_ @ xs + d * v_est[1]
+            est_rates = est_rates - np.array([self.slip[0], 0.0, self.slip[1]]) * v_slip
         integ = x[self.i_int: self.i_int + 7]
         sp = {"pitch": 0.0, "yaw": 0.0, "roll": 0.0}
         rates_int = np.zeros(7)
@@ -428,20 +477,26 @@ class _Loop:
         dx = np.zeros(self.n)
         dx[:12] = self.lp.A @ x[:12] + self.lp.B @ u
         a, b, _, _ = self.rate_filter
+        # What the estimators put into the filter: the rates and what they rectify.
+        sensed = x[3:6] + self.feedthrough @ np.r_[x[:9], u]
         for k in range(3):
             sl = slice(self.i_rate + k * self.nf, self.i_rate + (k + 1) * self.nf)
-            dx[sl] = a @ x[sl] + b * x[3 + k]
+            dx[sl] = a @ x[sl] + b * sensed[k]
         v_est = x[self.i_vel: self.i_vel + 3]
         dx[self.i_vel: self.i_vel + 3] = (x[VEL] - v_est) / self.tau
         dx[self.i_vel + 3] = (x[11] - x[self.i_vel + 3]) / self.tau
         if self.window > 0:
             xi = x[self.i_win: self.i_win + 4]
-            dx[self.i_win: self.i_win + 4] = (x[self.i_vel: self.i_vel + 4] - xi) / (
+            dx[self.i_win: self.i_win + 4] = (self.translational(x)[0] - xi) / (
                 self.window / 4.0)
         if self.rate_window > 0:
             xi = x[self.i_rwin: self.i_rwin + 3]
             dx[self.i_rwin: self.i_rwin + 3] = (self.rates_filtered(x) - xi) / (
                 self.rate_window / 4.0)
+        if any(self.slip):
+            a, b, _, _ = self.slip_filter
+            sl = slice(self.i_slip, self.i_slip + a.shape[0])
+            dx[sl] = a @ x[sl] + b * self.slip_in
         dx[self.i_int: self.i_int + 7] = integrand
         return dx, modes
 
@@ -611,6 +666,97 @@ def pitch_mode(lp: LinearPlant) -> complex:
     return complex(max(lam, key=lambda v: (v.real, abs(v.imag))))
 
 
+# Perturbations of the feedthrough identification: small, since the open-loop body
+# diverges (a 0.05 m/s sideslip rolls it at −20 rad/s within 30 ms).
+FEED_STEPS = (0.005, 0.005, 0.005, 0.2, 0.2, 0.2) + (math.radians(1.0),) * 3
+
+
+def uses_coriolis_estimates(scenario: Scenario) -> bool:
+    """Whether the scenario's rate loop closes on the Coriolis estimators (Eqs. 22–26),
+    so that :func:`haltere_feedthrough` belongs in its linear model."""
+    cfg = scenario.controller
+    return (cfg is not None and cfg.sensing.rates == "halteres" and scenario.sensors.halteres
+            and not scenario.halteres.ideal)
+
+
+def haltere_feedthrough(scenario: Scenario, lp: LinearPlant, beats: int = 6) -> np.ndarray:
+    """(3, 14) the wingbeat-mean error of the Coriolis estimates (Eqs. 22–26, before
+    G(s); rows roll, pitch, yaw, rad/s) per unit of the first nine states (velocities,
+    rates, attitude: STATE_NAMES[:9]) and of the five mode commands (rad, Hz).
+
+    The estimators weight a wingbeat's samples unequally (the regressors ψ̇ sin ψ,
+    ψ̇ cos ψ of Eqs. 23–26), so they rectify part of the body's ripple within the
+    wingbeat into their mean. That ripple changes with the state and the commands: a
+    steering command, a bank or a sideslip in forward flight makes the two wings'
+    forces differ within the stroke and the body roll and yaw at the wingbeat. A held
+    body (the derivatives of :func:`linearize`) has no ripple, so this is identified in
+    free flight: open-loop runs from the trimmed start at ``lp``'s reference (body angle,
+    forward speed, trim), one per ± perturbation of each state (FEED_STEPS) and mode
+    (STEP_MODES / 2), and a least-squares fit of each wingbeat's mean estimate error
+    (wingbeats 1..beats−1) on that wingbeat's mean state and the command.
+    """
+    from flycore.halteres import Halteres, stroke_fundamental_phase
+    from flycore.rotations import log_so3, named_rates
+
+    sc = scenario.model_copy(deep=True)
+    sc.controller, sc.wind = None, type(scenario.wind)()
+    if hasattr(sc, "perturbations"):
+        sc.perturbations = []
+    sc.initial.start, sc.initial.body_angle_deg = "trimmed", math.degrees(lp.body_angle)
+    sc.initial.roll_deg = sc.initial.heading_deg = 0.0
+    sc.initial.velocity = (lp.forward_speed, 0.0, 0.0)
+    sc.body_motion.kind, sc.tethered = "free", False
+    hal = sc.halteres.model_copy(update={"ideal": False})
+    per_sample = max(1, round(1.0 / (hal.rate * sc.dt)))
+    per_beat = round(1.0 / (lp.frequency * sc.dt * per_sample))
+    model = FlyModel.build(sc)
+    r0 = rotation_from_euler(0.0, lp.body_angle, 0.0)
+    v0 = np.array([lp.forward_speed, 0.0, 0.0])
+
+    def run(dx: np.ndarray, du: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        plant = Plant(sc, model=model)
+        q, dq = plant.skel.getPositions(), plant.skel.getVelocities()
+        r = r0 @ exp_so3(NAMED @ dx[ATT])
+        q[0:3] = log_so3(r)
+        dq[0:3] += r @ (NAMED @ dx[RATE])
+        dq[3:6] += dx[VEL]
+        plant.skel.setPositions(q)
+        plant.skel.setVelocities(dq)
+        plant.out[OUT_OMEGA] = r.T @ dq[0:3]
+        halteres = Halteres(hal, stroke_fundamental_phase(
+            plant.baseline(np.arange(256) / 256)[0]))
+        plant.set_modes(_commands(lp.trim + du))
+        err, state = np.zeros((beats, 3)), np.zeros((beats, 14))
+        for i in range(beats * per_beat):
+            plant.step(per_sample)
+            omega = plant.out[OUT_OMEGA]
+            halteres.step(plant.t, omega, plant.phase, plant.frequency)
+            rates = named_rates(omega)
+            err[i // per_beat] += halteres.raw_estimate - rates
+            pos, vel = plant.skel.getPositions(), plant.skel.getVelocities()
+            att = NAMED @ log_so3(r0.T @ exp_so3(pos[0:3]))
+            state[i // per_beat, :9] += np.r_[vel[3:6] - v0, rates, att]
+        state[:, 9:] = du
+        return err[1:] / per_beat, state[1:] / np.r_[np.full(9, per_beat), np.ones(5)]
+
+    rows, targets = [], []
+    for j in range(14):
+        for sign in (1.0, -1.0):
+            dx, du = np.zeros(12), np.zeros(5)
+            if j < 9:
+                dx[j] = sign * FEED_STEPS[j]
+            else:
+                du[j - 9] = sign * 0.5 * STEP_MODES[j - 9]
+            err, state = run(dx, du)
+            rows.append(state)
+            targets.append(err)
+    x = np.vstack(rows)
+    scale = np.abs(x).max(axis=0)  # columns of similar size for the least squares
+    x = np.column_stack([x / scale, np.ones(len(x))])
+    coef, *_ = np.linalg.lstsq(x, np.vstack(targets), rcond=None)
+    return (coef[:14] / scale[:, None]).T
+
+
 def open_loop_pitch_rate(scenario: Scenario, trim: np.ndarray, duration: float = 0.2
                          ) -> tuple[np.ndarray, np.ndarray]:
     """Nonlinear free flight with the controller off and the modes at ``trim``, from the
@@ -661,7 +807,8 @@ def report(scenario: Scenario, lp: LinearPlant | None = None) -> str:
     """The text `flycore analyse` prints: trim, open-loop modes, the main derivatives,
     and the closed-loop modes and loop margins of the scenario's controller."""
     lp = lp if lp is not None else linearize(scenario)
-    lines = [f"scenario {scenario.name}: linear model about hover at body angle "
+    about = (f"forward flight at {lp.forward_speed:g} m/s" if lp.forward_speed else "hover")
+    lines = [f"scenario {scenario.name}: linear model about {about} at body angle "
              f"{math.degrees(lp.body_angle):.1f}°, {lp.frequency:g} Hz",
              "trim: " + ", ".join(f"{n} {v:+.4g}" for n, v in zip(MODE_NAMES, lp.trim,
                                                                   strict=True)),
@@ -683,6 +830,11 @@ def report(scenario: Scenario, lp: LinearPlant | None = None) -> str:
         lines.append(f"  d{row}/dt: {terms}")
         lines.append("      modes: " + ", ".join(f"{n} {lp.B[i, k]:+.3g}"
                                                   for k, n in enumerate(MODE_NAMES)))
+    if lp.feedthrough is not None:
+        k = np.asarray(lp.feedthrough)
+        lines.append("Coriolis estimates' rectified ripple (haltere_feedthrough), in the loop: "
+                     f"roll {k[0, 1]:+.3g}, yaw {k[2, 1]:+.3g} rad/s per m/s of sideslip; "
+                     f"pitch {k[1, 0]:+.3g} per m/s forward")
     if scenario.controller is None:
         lines.append("no controller: closed loop not analysed")
         return "\n".join(lines)
@@ -746,7 +898,6 @@ def choose_gains(lp: LinearPlant | Sequence[LinearPlant], scenario: Scenario,
                  ) -> tuple[dict[str, float], float]:
     """Gains (``block.name`` keys of the controller) that maximise the closed-loop
     damping margin (:func:`damping_cost`), each keeping the sign it has in ``scenario``.
-
     Nelder–Mead on log|gain| from the scenario's gains and ``starts − 1`` random
     restarts (×e^N(0,1)); returns (gains, minimum damping ratio). ``scenario`` is left
     with the best gains. ``lp`` may be several plants (hover and forward flight, say):

@@ -292,7 +292,9 @@ def cmd_analyse(args) -> int:
     from flycore import analysis
 
     scenario = _load(args)
-    lp = analysis.linearize(scenario)
+    lp = analysis.linearize(scenario, forward_speed=args.forward_speed)
+    if analysis.uses_coriolis_estimates(scenario):
+        lp.feedthrough = analysis.haltere_feedthrough(scenario, lp)
     print(analysis.report(scenario, lp))
     if args.validate:
         t, q = analysis.open_loop_pitch_rate(scenario, lp.trim)
@@ -580,6 +582,9 @@ def main(argv: list[str] | None = None) -> int:
     scenario_args(p)
     p.add_argument("--validate", action="store_true",
                    help="also fit the pitch mode of a nonlinear open-loop run")
+    p.add_argument("--forward-speed", type=float, default=0.0, metavar="M_PER_S",
+                   help="linearise about steady forward flight at this speed (m/s; body "
+                        "angle trimmed) instead of hover")
     p.set_defaults(func=cmd_analyse)
 
     args = parser.parse_args(argv)

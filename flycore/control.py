@@ -208,6 +208,18 @@ class Sensing(_Config):
     # 2017), so what reaches the rate law is the wingbeat's mean, not its within-stroke
     # ripple; without it that ripple sustains a limit cycle in the ideal-rate presets.
     rate_window: float = Field(0.0, ge=0, le=0.1, description="s")
+    # Beyond the paper (docs/control.md): the haltere estimates' sideslip term removed with
+    # the lateral-velocity estimate, as tunnel.rotation_gain removes the rotational part
+    # of the wide-field signal with the yaw-rate estimate. In a sideslip the two wings'
+    # forces differ within the stroke, the body rolls and yaws at the wingbeat, and the
+    # Coriolis estimators rectify that ripple into a mean roll and yaw rate (about +10 and
+    # −13 rad/s per m/s hovering: flycore.analysis.haltere_feedthrough). The correction
+    # subtracts these coefficients times the lateral velocity through G(s)/G(0) (Eq. 27),
+    # the timing the rectified ripple has in the estimates. 0 = off.
+    sideslip_roll: float = Field(0.0, ge=-1e4, le=1e4, allow_inf_nan=False,
+                                 description="rad/s of roll-rate estimate per m/s sideslip")
+    sideslip_yaw: float = Field(0.0, ge=-1e4, le=1e4, allow_inf_nan=False,
+                                description="rad/s of yaw-rate estimate per m/s sideslip")
 
 
 class ControllerConfig(_Config):
@@ -375,6 +387,7 @@ class FlightController:
         self.history: list[list[float]] = []  # last translational estimates (window)
         self.rate_history: list[list[float]] = []  # last rate estimates (rate_window)
         self.reference = SetpointFilter()  # angular_rate.command_filter
+        self.sideslip = SetpointFilter()  # sensing.sideslip_correction's G(s)/G(0)
         self.signals: dict[str, float] = {}
 
     def rebind(self) -> None:
@@ -389,6 +402,11 @@ class FlightController:
         c = self.config
         if c.sensing.translation_window > 0 or c.sensing.rate_window > 0:
             est = self._window(est, dt)
+        k_roll, k_yaw = c.sensing.sideslip_roll, c.sensing.sideslip_yaw
+        if k_roll or k_yaw:
+            v = self.sideslip.step([est["lateral_velocity"], 0.0, 0.0], dt)[0]
+            est = dict(est, roll_rate=est["roll_rate"] - k_roll * v,
+                       yaw_rate=est["yaw_rate"] - k_yaw * v)
         rate = c.angular_rate
         sp_pitch = evaluate(rate.setpoint_pitch_rate, t)
         sp_yaw = evaluate(rate.setpoint_yaw_rate, t)
@@ -460,6 +478,7 @@ class FlightController:
             "signals": dict(self.signals), "rate_integral": list(self.rate_integral),
             "tunnel": (self.tunnel.yaw_rate, self.tunnel.position),
             "reference": self.reference.x.tolist(),
+            "sideslip": self.sideslip.x.tolist(),
         }
 
     def load_state_dict(self, s: dict) -> None:
@@ -474,3 +493,5 @@ class FlightController:
         self.tunnel.yaw_rate, self.tunnel.position = s["tunnel"]
         if "reference" in s:
             self.reference.x = np.array(s["reference"], dtype=float)
+        if "sideslip" in s:
+            self.sideslip.x = np.array(s["sideslip"], dtype=float)

@@ -84,12 +84,17 @@ def make_figures(out: str | Path, progress=None) -> list[Path]:
     ax.set(xlabel="time (s)")
     save(fig, "fig10_pitch_rate.png")
 
-    r, f = _run("forward_step", progress=progress)
-    fig, (a, b) = _axes(plt, 2, "Fig. 11 — forward-velocity step (ideal sensors)")
-    _tracking(a, r, f, "vx", "setpoint_forward_velocity", "forward velocity",
-              "velocity (m/s)", "lower right")
-    b.plot(r["t"], np.degrees(r["pitch"]))
+    r, f = _run("forward_step_paper", progress=progress)
+    ideal, _ = _run("forward_step", progress=progress)
+    fig, (a, b) = _axes(plt, 2, "Fig. 11 — forward-velocity step (halteres + G(s))")
+    _tracking(a, r, f, "vx", "setpoint_forward_velocity",
+              "forward velocity, halteres + G(s)", "velocity (m/s)", "lower right")
+    _overlay(a, ideal, f, "vx", "lower right")
+    b.plot(r["t"], np.degrees(r["pitch"]), label="halteres + G(s)")
+    b.plot(ideal["t"], np.degrees(ideal["pitch"]), "--", color="0.4", lw=0.8,
+           label="ideal sensors")
     b.set(xlabel="time (s)", ylabel="body pitch angle (°)")
+    b.legend(loc="upper right", fontsize="small")
     save(fig, "fig11_forward_step.png")
 
     r, f = _run("vertical_velocity_step_paper", progress=progress)

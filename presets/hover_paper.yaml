@@ -11,9 +11,11 @@ description: >
   altitude by Eqs. 35-36. The ideal-sensor version is `hover`.
   Beyond the paper (docs/control.md, each switchable): the translational estimates are
   averaged over one wingbeat (controller.sensing.translation_window), the forward-velocity
-  law carries an integral term that absorbs the estimator's wingbeat-ripple bias, and the
-  roll and yaw laws are the hover preset's (PI, decoupled by the measured mixing, lateral
-  velocity by banking). Gains from flycore analyse (docs/control.md).
+  law carries an integral term that absorbs the estimator's wingbeat-ripple bias, the
+  haltere estimates' sideslip term is removed with the lateral-velocity estimate
+  (controller.sensing.sideslip_roll, sideslip_yaw), and the roll and yaw laws are the
+  hover preset's (PI, decoupled by the measured mixing, lateral velocity by banking).
+  Gains from flycore analyse (docs/control.md).
 duration: 2.0
 initial:
   body_angle_deg: 45.0
@@ -22,7 +24,15 @@ halteres:
   response: paper      # G(s) of Eq. 27
   pitch_method: eq22   # Eq. 22 pointwise
 controller:
-  sensing: {rates: halteres, time_constant: 0.005, translation_window: 0.005}
+  sensing:
+    rates: halteres
+    time_constant: 0.005
+    translation_window: 0.005
+    # The sideslip the Coriolis estimates rectify (roll, yaw; rad/s per m/s), measured
+    # hovering by flycore.analysis.haltere_feedthrough; without it the fly is laterally
+    # unstable (docs/control.md).
+    sideslip_roll: 10.4
+    sideslip_yaw: -13.1
   angular_rate:
     gain_pitch: 0.008
     integral_pitch: 0.0   # Eq. 30: P

@@ -3,6 +3,7 @@ against nonlinear runs of the same plant."""
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 from conftest import preset_run
 
 from flycore import analysis
+from flycore.analysis import wingbeat_average
 from flycore.cli import main
 from flycore.scenario import load
 
@@ -112,14 +114,95 @@ def test_trim_about_forward_flight_predicts_the_steady_body_angle_of_the_forward
           f"{np.round(model.trim, 4)}; nonlinear forward_step {flown:.2f}° at {speed:.4f} m/s")
     assert np.abs(model.residual[3:]).max() < 0.01 * G  # the force balance it trimmed to
     assert trimmed == pytest.approx(flown, abs=1.0)
-    # docs/control.md (Fig. 11 on the paper chain, not reached): on this model the
-    # hover_paper controller with a forward integral gain of −100 is stable, although
-    # the nonlinear forward step with it departs sideways.
-    lam = analysis.closed_loop(model, load(
-        "hover_paper", ["controller.forward_velocity.gain_i=-100"])).eigenvalues
+
+
+def test_a_turn_about_the_dorsal_axis_turns_the_heading_by_one_over_cos_beta(hover_model):
+    """The controller's velocities are resolved in the heading (ZYX yaw). Turning the
+    body by ψ about its dorsal axis, pitched up by β = 45°, swings the long axis sideways
+    by ψ, whose horizontal projection is cos β long: the heading turns by ψ / cos β;
+    a roll about the long axis leaves it (hand values 0 and √2)."""
+    row = hover_model.heading_row()
+    print("∂heading/∂(roll, pitch, yaw):", row)
+    assert row == pytest.approx((0.0, 0.0, 1 / math.cos(math.radians(45))), abs=1e-6)
+
+
+# docs/control.md, "Sideslip in the haltere estimates": a small yaw kick seeds the lateral
+# modes; without the sideslip correction they grow, at a rate the linear model predicts
+# once it carries the estimators' rectified ripple (analysis.haltere_feedthrough).
+NO_SIDESLIP_CORRECTION = ("controller.sensing.sideslip_roll=0",
+                          "controller.sensing.sideslip_yaw=0")
+
+
+def _kick(start: float) -> str:
+    return f"perturbations=[{{axis: yaw, torque: 2e-11, start: {start}, duration: 0.005}}]"
+
+
+def _growth_rate(f0: float, r: dict, after: float) -> float:
+    """Growth rate (1/s) of the wingbeat-averaged heading while 0.005 < |ψ| < 0.1 rad
+    (grown out of the kick's transient, still in the linear range)."""
+    t = r["t"]
+    yaw = np.abs(wingbeat_average(t, r["yaw"], f0))
+    keep = (t > after) & (yaw > 0.005) & (yaw < 0.1)
+    return float(np.polyfit(t[keep], np.log(yaw[keep]), 1)[0])
+
+
+def _largest_real(model, scenario) -> complex:
+    lam = analysis.closed_loop(model, scenario).eigenvalues
     lam = lam[np.abs(lam) > 1e-6]  # positions, heading and unused integrators: λ = 0
-    print(f"hover_paper (gain_i −100) about 0.3 m/s: largest Re λ {lam.real.max():+.3f} /s")
-    assert lam.real.max() < 0
+    return complex(lam[np.argmax(lam.real)])
+
+
+@pytest.fixture(scope="module")
+def hover_model_with_feedthrough(hover_model):
+    model = copy.deepcopy(hover_model)
+    model.feedthrough = analysis.haltere_feedthrough(load("hover_paper"), model)
+    return model
+
+
+def test_the_rectified_sideslip_predicts_how_fast_hover_paper_turns_away(
+        hover_model_with_feedthrough):
+    """Acceptance-style check of the feedthrough against a nonlinear run: the uncorrected
+    `hover_paper` after a 2e-11 N·m yaw kick at 0.5 s. 25 %, as for the pitch mode."""
+    model = hover_model_with_feedthrough
+    k = model.feedthrough[:, analysis.STATE_NAMES.index("vy")]
+    lam = _largest_real(model, load("hover_paper", list(NO_SIDESLIP_CORRECTION)))
+    corrected = _largest_real(model, load("hover_paper"))
+    f0, r = preset_run("hover_paper", _kick(0.5), "duration=1.5", *NO_SIDESLIP_CORRECTION)
+    grown = _growth_rate(f0, r, 0.5)
+    print(f"sideslip feedthrough (roll, yaw) {k[0]:+.2f}, {k[2]:+.2f} rad/s per m/s; "
+          f"uncorrected hover_paper: linear {lam.real:+.3f} /s, nonlinear {grown:+.3f} /s; "
+          f"corrected: largest Re λ {corrected.real:+.3f} /s")
+    assert lam.imag == 0 and abs(grown / lam.real - 1.0) <= 0.25
+    assert corrected.real < 0
+    # docs/control.md at its precision
+    assert (k[0], k[2]) == pytest.approx((10.4, -13.1), abs=0.05)
+    assert (lam.real, grown) == pytest.approx((4.6, 4.2), abs=0.05)
+
+
+@pytest.fixture(scope="module")
+def forward_model_with_feedthrough():
+    model = analysis.linearize(load("forward_step_paper"), forward_speed=0.3)
+    model.feedthrough = analysis.haltere_feedthrough(load("forward_step_paper"), model)
+    return model
+
+
+def test_the_rectified_sideslip_predicts_the_forward_step_s_sideways_departure(
+        forward_model_with_feedthrough):
+    """The same about forward flight at 0.3 m/s: `forward_step_paper` without the
+    correction, kicked at 1.0 s in steady flight, departs sideways (docs/control.md: this
+    was Fig. 11's failure on the paper chain); with it the model keeps one slow real mode."""
+    model = forward_model_with_feedthrough
+    lam = _largest_real(model, load("forward_step_paper", list(NO_SIDESLIP_CORRECTION)))
+    corrected = _largest_real(model, load("forward_step_paper"))
+    f0, r = preset_run("forward_step_paper", _kick(1.0), *NO_SIDESLIP_CORRECTION)
+    grown = _growth_rate(f0, r, 1.0)
+    k = model.feedthrough[:, analysis.STATE_NAMES.index("vy")]
+    print(f"at 0.3 m/s: sideslip feedthrough (roll, yaw) {k[0]:+.2f}, {k[2]:+.2f}; "
+          f"uncorrected: linear {lam.real:+.3f} /s, nonlinear {grown:+.3f} /s; corrected: "
+          f"{corrected.real:+.3f} /s")
+    assert lam.imag == 0 and abs(grown / lam.real - 1.0) <= 0.25
+    assert (k[0], k[2]) == pytest.approx((12.9, -16.1), abs=0.05)
+    assert (lam.real, grown, corrected.real) == pytest.approx((7.0, 7.5, 0.3), abs=0.05)
 
 
 def _least_damped(model, name: str) -> complex:
@@ -129,7 +212,7 @@ def _least_damped(model, name: str) -> complex:
     return complex(worst.real, abs(worst.imag))
 
 
-def test_linear_figures_of_docs_control_md(hover_model):
+def test_linear_figures_of_docs_control_md(hover_model, hover_model_with_feedthrough):
     """docs/control.md, "Linear analysis" and "Damping", at the precision stated there."""
     m = hover_model
     longitudinal = np.sort_complex(m.modes(list(analysis.LONGITUDINAL)))
@@ -148,16 +231,28 @@ def test_linear_figures_of_docs_control_md(hover_model):
     assert tilt == pytest.approx((-9.81, -6.81, 7.06), abs=0.005)
     stated = {  # preset: (ζ, decimals, eigenvalue, its decimals)
         "hover": (0.27, 2, -50 + 176j, 0), "altitude_hold": (0.27, 2, -50 + 176j, 0),
-        "hover_paper": (0.073, 3, -5.4 + 74.5j, 1),
+        "hover_paper": (0.070, 3, -5.3 + 74.4j, 1),
+        "vertical_velocity_step_paper": (0.071, 3, None, 0),
         "hover_halteres": (0.547, 3, -136 + 208j, 0),
-        "pitch_rate_sine_paper": (0.092, 3, None, 0)}
+        "pitch_rate_sine_paper": (0.090, 3, None, 0)}
     for name, (zeta, dz, lam, dl) in stated.items():
-        got = _least_damped(m, name)
+        # The paper-chain presets as `flycore analyse` models them: with the Coriolis
+        # estimators' rectified ripple (haltere_feedthrough).
+        got = _least_damped(hover_model_with_feedthrough if name.endswith("_paper") else m,
+                            name)
         print(f"{name}: least damped {got:.2f}, ζ {-got.real / abs(got):.4f}")
         assert -got.real / abs(got) == pytest.approx(zeta, abs=0.5 * 10.0**-dz)
         if lam is not None:
             assert (got.real, got.imag) == pytest.approx((lam.real, lam.imag),
                                                          abs=0.5 * 10.0**-dl)
+    # hover_halteres with its estimators' feedthrough: a slowly growing lateral oscillation.
+    got = _least_damped(hover_model_with_feedthrough, "hover_halteres")
+    assert got.real == pytest.approx(0.06, abs=0.005)
+    assert got.imag == pytest.approx(3.8, abs=0.05)
+    assert -got.real / abs(got) == pytest.approx(-0.016, abs=0.0005)
+    corrected = analysis.closed_loop(hover_model_with_feedthrough, load("hover_halteres", [
+        "controller.sensing.sideslip_roll=10.4", "controller.sensing.sideslip_yaw=-13.1"]))
+    assert corrected.damping().min() == pytest.approx(0.091, abs=0.0005)
     for name in ("pitch_rate_sine", "forward_step"):  # no lateral loop: a real mode +4.0
         got = _least_damped(m, name)
         assert (got.real, got.imag) == pytest.approx((4.0, 0.0), abs=0.05)
@@ -174,3 +269,27 @@ def test_drift_of_a_pitch_rate_bias_with_and_without_the_forward_integral(hover_
     print(f"drift over 2 s: gain_i −300 {paper * 1e3:.2f} mm, gain_i −2 {weak * 1e3:.1f} mm")
     assert paper * 1e3 == pytest.approx(3.3, abs=0.05)
     assert weak * 1e3 == pytest.approx(49, abs=0.5)
+
+
+def test_analyse_about_forward_flight_includes_the_estimators_feedthrough(
+        forward_model_with_feedthrough, monkeypatch, capsys):
+    """`flycore analyse SCENARIO --forward-speed V` linearises about V and, for a rate loop
+    on the Coriolis estimates, measures their feedthrough (both replaced here by the
+    fixture's, which the other tests check)."""
+    asked = {}
+
+    def linearize(scenario, forward_speed=0.0):
+        asked["speed"] = forward_speed
+        return copy.deepcopy(forward_model_with_feedthrough)
+
+    monkeypatch.setattr(analysis, "linearize", linearize)
+    monkeypatch.setattr(analysis, "haltere_feedthrough",
+                        lambda scenario, lp: forward_model_with_feedthrough.feedthrough)
+    assert main(["analyse", "forward_step_paper", "--forward-speed", "0.3"]) == 0
+    out = capsys.readouterr().out
+    assert asked["speed"] == 0.3
+    assert "about forward flight at 0.3 m/s" in out
+    assert "roll +12.9, yaw -16.1 rad/s per m/s of sideslip" in out
+    assert "minimum damping ratio ζ = -1.000" in out  # the slow real mode (+0.3 /s)
+    assert analysis.uses_coriolis_estimates(load("forward_step_paper"))
+    assert not analysis.uses_coriolis_estimates(load("forward_step"))  # ideal rates

@@ -175,3 +175,24 @@ def test_bank_axis_is_the_horizontal_forward_axis_of_a_pitched_body(beta_deg):
     np.testing.assert_allclose(world["bank"], [0.5, 0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(world["roll"], [0.5 * math.cos(beta), 0.0,
                                                0.5 * math.sin(beta)], atol=1e-12)
+
+
+def test_sideslip_correction_removes_its_term_from_the_roll_and_yaw_estimates():
+    """sensing.sideslip_*: an estimate that carries k·v of a steady sideslip v reads as
+    no rate once G(s)/G(0) has settled (unit DC gain; after 2 s its poles, −10.25 ± 5.41i
+    /s, have decayed by e^−20); at the first sample the filter's output is still 0 (G(s)
+    is strictly proper), so the full error reaches the law."""
+    c = controller(sensing={"sideslip_roll": 10.0, "sideslip_yaw": -13.0},
+                   angular_rate={"gain_yaw": -0.02, "gain_roll": -0.03})
+    est = ZERO | {"lateral_velocity": 0.1, "roll_rate": 1.0, "yaw_rate": -1.3}
+    first = c.step(0.0, est, 1e-3)
+    assert first.stroke_amplitude_difference == pytest.approx(-0.02 * 1.3)
+    for i in range(1, 2001):
+        m = c.step(i * 1e-3, est, 1e-3)
+    assert (m.stroke_amplitude_difference, m.stroke_plane_difference) == pytest.approx(
+        (0.0, 0.0), abs=1e-6)
+    state = c.state_dict()
+    fresh = controller(sensing={"sideslip_roll": 10.0, "sideslip_yaw": -13.0},
+                       angular_rate={"gain_yaw": -0.02, "gain_roll": -0.03})
+    fresh.load_state_dict(state)
+    assert fresh.sideslip.x == pytest.approx(c.sideslip.x)

@@ -78,6 +78,23 @@ def test_forward_step_speed_and_body_angles():  # Fig. 11
     assert settled_mean(r["t"], pitch, 0.5) == pytest.approx(**stated(39.4, 1))
 
 
+def test_forward_step_paper_speed_body_angles_and_pitch_swing():  # Fig. 11, paper chain
+    f, r = preset_run("forward_step_paper")
+    t, pitch = r["t"], np.degrees(r["pitch"])
+    speed = settled_mean(t, r["vx"], 0.5)
+    vx = wingbeat_average(t, r["vx"], f)
+    outside = t[(np.abs(vx - 0.3) > 0.03) & (t < t[-1] - 0.01)]
+    swing = np.degrees(np.ptp(wingbeat_average(t, r["pitch"], f)[(t > 1.0) & (t < t[-1] - 0.01)]))
+    print(f"forward_step_paper {speed:.4f} m/s, within ±10 % from {outside[-1]:.3f} s; body "
+          f"angle {pitch[0]:.2f}° → {pitch.min():.2f}° → {settled_mean(t, pitch, 0.5):.2f}°; "
+          f"pitch swing after 1 s {swing:.3f}° peak to peak")
+    assert speed == pytest.approx(**stated(0.300, 3))
+    assert outside[-1] == pytest.approx(**stated(0.75, 2))
+    assert (pitch[0], pitch.min()) == pytest.approx((45, 30), abs=0.5)
+    assert settled_mean(t, pitch, 0.5) == pytest.approx(**stated(39.8, 1))
+    assert swing == pytest.approx(**stated(1.4, 1))
+
+
 # docs/control.md: steady body angle at 0.1–0.6 m/s (`forward_step`, last 0.5 s).
 BODY_ANGLES = {0.1: 43.8, 0.2: 41.6, 0.3: 39.4, 0.4: 37.1, 0.5: 34.9, 0.6: 32.7}
 
@@ -257,7 +274,7 @@ def test_hover_settles_at_the_body_angle_of_docs_conventions_md():
 PITCH_SWING = {"hover": 6.5, "hover_halteres": 2.0, "hover_paper": 5.5,
                "vertical_velocity_step_paper": 3.9, "gust_rejection": 8.4,
                "altitude_hold": 6.6, "vertical_velocity_step": 3.0}
-HEADING_RATE = {"gust_rejection": -0.5, "lateral_step": -8.8, "hover": 0.0, "hover_paper": 0.3}
+HEADING_RATE = {"gust_rejection": -0.5, "lateral_step": -8.8, "hover": 0.0, "hover_paper": 0.0}
 
 
 def test_pitch_swing_and_heading_rate_figures():

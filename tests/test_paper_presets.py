@@ -1,6 +1,6 @@
 """Demonstrations flown on the paper's own sensor chain: haltere Coriolis estimates
 through G(s) (Eq. 27) into the P pitch-rate law (Eq. 30). Acceptance numbers of issue
-10, each printed (hover, Figs. 10 and 12; Fig. 11 does not yet reach them: docs/control.md)."""
+10, each printed (hover, Figs. 10–12)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from flycore.scenario import load
 
 
 @pytest.mark.parametrize("name", ["hover_paper", "pitch_rate_sine_paper",
-                                  "vertical_velocity_step_paper"])
+                                  "vertical_velocity_step_paper", "forward_step_paper"])
 def test_paper_presets_close_the_rate_loop_on_halteres_through_g(name):
     s = load(name)
     assert s.sensors.halteres and s.controller.sensing.rates == "halteres"
@@ -41,6 +41,42 @@ def test_vertical_velocity_step_paper_settles_within_10_percent():  # Fig. 12
           f"(set-point 0.1)")
     assert vz[settled].mean() == pytest.approx(0.1, rel=0.1)
     assert np.all(np.abs(vz[settled] - 0.1) < 0.01)
+
+
+def test_forward_step_paper_settles_within_10_percent():  # Fig. 11
+    f0, r = preset_run("forward_step_paper")
+    t, vx = r["t"], wingbeat_average(r["t"], r["vx"], f0)
+    settled = (t > 1.0) & (t < t[-1] - 0.01)
+    print(f"forward_step_paper: {vx[settled].mean():.4f} m/s, {vx[settled].min():.4f}–"
+          f"{vx[settled].max():.4f} after 1 s (set-point 0.3)")
+    assert np.all(np.abs(vx[settled] - 0.3) <= 0.03)
+
+
+# A small yaw kick in hover, 2e-11 N·m for 5 ms (≈ 0.07 rad/s of yaw rate), seeds the
+# lateral modes that a perfectly symmetric run never excites (docs/control.md).
+YAW_KICK = "perturbations=[{axis: yaw, torque: 2e-11, start: 0.5, duration: 0.005}]"
+NO_SIDESLIP_CORRECTION = ("controller.sensing.sideslip_roll=0",
+                          "controller.sensing.sideslip_yaw=0")
+
+
+def test_with_the_sideslip_correction_hover_paper_rides_out_a_yaw_kick():
+    """Issue 10: after a perturbation the yaw rate returns within 1 °/s of its set-point.
+    Without the correction the same kick grows into a turn (tests/test_analysis.py
+    measures its growth rate against the linear model)."""
+    f0, r = preset_run("hover_paper", YAW_KICK, "duration=1.5")
+    _, free = preset_run("hover_paper", YAW_KICK, "duration=1.5", *NO_SIDESLIP_CORRECTION)
+    t = r["t"]
+    late = (t > t[-1] - 0.5) & (t < t[-1] - 0.005)
+    rate = np.degrees(np.polyfit(t[late], r["yaw"][late], 1)[0])
+    uncorrected = np.degrees(np.polyfit(t[late], free["yaw"][late], 1)[0])
+    yaw = np.degrees(wingbeat_average(t, r["yaw"], f0))
+    print(f"hover_paper after a yaw kick: heading {yaw[-1]:+.3f}°, turning at {rate:+.3f} °/s "
+          f"over the last 0.5 s (without the sideslip correction {uncorrected:+.2f} °/s); "
+          f"|y| ≤ {np.abs(r['y']).max() * 1e3:.2f} mm")
+    assert abs(rate) <= 1.0
+    assert abs(uncorrected) > 1.0  # and growing, at ≈ 4/s
+    assert rate == pytest.approx(-0.02, abs=0.005)  # docs/control.md, at its precision
+    assert uncorrected == pytest.approx(3.5, abs=0.05)
 
 
 def pitch_rate_tracking(f0: float, r: dict) -> tuple[float, float]:

@@ -1,0 +1,57 @@
+# forward_step_paper: a flycore scenario (`flycore run forward_step_paper`).
+# Copy this file to make your own.
+# Fields and their ranges: flycore/scenario.py and docs/conventions.md; SI units,
+# angles in degrees where a key ends in _deg. Any field can be overridden with
+# --set dotted.path=value; fields left out keep their defaults.
+name: forward_step_paper
+description: >
+  Forward-velocity step from hover to 0.3 m/s (paper Fig. 11) on the paper's sensor
+  chain: haltere Coriolis estimates through G(s) into the P pitch-rate law. Pitch rate
+  from Eq. 22, yaw and roll from Eqs. 23-26, each through G(s) (Eq. 27), into Eq. 30;
+  forward velocity by Eq. 32, altitude by Eqs. 35-36. The ideal-sensor version is
+  `forward_step`.
+  Beyond the paper (docs/control.md, each switchable): the translational estimates are
+  averaged over one wingbeat, the forward-velocity law carries an integral term, the
+  haltere estimates' sideslip term is removed with the lateral-velocity estimate
+  (controller.sensing.sideslip_roll, sideslip_yaw), and the roll and yaw laws are the
+  hover preset's (PI, decoupled by the measured mixing, lateral velocity by banking).
+duration: 2.0
+initial:
+  body_angle_deg: 45.0
+  start: trimmed   # the ripple's own velocity at t = 0: no start-up kick (docs/control.md)
+halteres:
+  response: paper      # G(s) of Eq. 27
+  pitch_method: eq22   # Eq. 22 pointwise
+controller:
+  sensing:
+    rates: halteres
+    time_constant: 0.005
+    translation_window: 0.005
+    # The sideslip the Coriolis estimates rectify (roll, yaw; rad/s per m/s), measured
+    # hovering by flycore.analysis.haltere_feedthrough; without it the fly is laterally
+    # unstable (docs/control.md).
+    sideslip_roll: 10.4
+    sideslip_yaw: -13.1
+  angular_rate:
+    gain_pitch: 0.008
+    integral_pitch: 0.0   # Eq. 30: P
+    gain_yaw: -0.008
+    gain_roll: -0.016
+    integral_yaw: -0.4
+    integral_roll: -0.8
+    mixing: [[0.48864, -0.41596], [0.60073, 0.48864]]
+  forward_velocity:
+    enabled: true
+    gain_p: -8.0
+    gain_d: -0.2
+    gain_i: -100.0   # hover_paper's -300 swings the pitch by 31 deg on the way (docs)
+    setpoint: {kind: step, before: 0.0, after: 0.3, time: 0.1}
+  lateral_velocity: {enabled: true, axis: roll, gain_p: -4.0, gain_d: -2.0, gain_i: -0.5,
+                     setpoint: 0.0}
+  altitude:
+    enabled: true
+    setpoint: 0.0
+    gain_frequency_p: 1600
+    gain_frequency_d: 120
+    gain_amplitude_p: 10
+    gain_amplitude_d: 0.75
