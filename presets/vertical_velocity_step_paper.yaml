@@ -46,7 +46,7 @@ controller:
     enabled: true
     gain_p: -8.0
     gain_d: -0.2
-    gain_i: -300.0
+    gain_i: -100.0   # hover_paper's -300 damps its 2 Hz pitch mode less (docs)
     setpoint: 0.0
   lateral_velocity: {enabled: true, axis: roll, gain_p: -4.0, gain_d: -2.0, gain_i: -0.5,
                      setpoint: 0.0}

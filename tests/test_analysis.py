@@ -4,6 +4,7 @@ against nonlinear runs of the same plant."""
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 
 import numpy as np
@@ -232,7 +233,7 @@ def test_linear_figures_of_docs_control_md(hover_model, hover_model_with_feedthr
     stated = {  # preset: (ζ, decimals, eigenvalue, its decimals)
         "hover": (0.27, 2, -50 + 176j, 0), "altitude_hold": (0.27, 2, -50 + 176j, 0),
         "hover_paper": (0.070, 3, -5.3 + 74.4j, 1),
-        "vertical_velocity_step_paper": (0.071, 3, None, 0),
+        "vertical_velocity_step_paper": (0.066, 3, None, 0),
         "hover_halteres": (0.547, 3, -136 + 208j, 0),
         "pitch_rate_sine_paper": (0.090, 3, None, 0)}
     for name, (zeta, dz, lam, dl) in stated.items():
@@ -266,8 +267,12 @@ def test_drift_of_a_pitch_rate_bias_with_and_without_the_forward_integral(hover_
     paper = analysis.bias_drift(hover_model, load("hover_paper"), bias)
     weak = analysis.bias_drift(hover_model, load(
         "hover_paper", ["controller.forward_velocity.gain_i=-2"]), bias)
-    print(f"drift over 2 s: gain_i −300 {paper * 1e3:.2f} mm, gain_i −2 {weak * 1e3:.1f} mm")
+    steps = analysis.bias_drift(hover_model, load(
+        "hover_paper", ["controller.forward_velocity.gain_i=-100"]), bias)
+    print(f"drift over 2 s: gain_i −300 {paper * 1e3:.2f} mm, −100 {steps * 1e3:.2f} mm, "
+          f"−2 {weak * 1e3:.1f} mm")
     assert paper * 1e3 == pytest.approx(3.3, abs=0.05)
+    assert steps * 1e3 == pytest.approx(7.0, abs=0.05)
     assert weak * 1e3 == pytest.approx(49, abs=0.5)
 
 
@@ -293,3 +298,45 @@ def test_analyse_about_forward_flight_includes_the_estimators_feedthrough(
     assert "minimum damping ratio ζ = -1.000" in out  # the slow real mode (+0.3 /s)
     assert analysis.uses_coriolis_estimates(load("forward_step_paper"))
     assert not analysis.uses_coriolis_estimates(load("forward_step"))  # ideal rates
+
+
+def _mode_near(model, scenario, frequency: float) -> complex:
+    """The closed-loop mode (upper half plane) nearest ``frequency`` rad/s in |Im λ|."""
+    lam = analysis.closed_loop(model, scenario).eigenvalues
+    lam = lam[lam.imag > 0]
+    return complex(lam[np.argmin(np.abs(lam.imag - frequency))])
+
+
+def test_why_the_paper_chain_stays_lightly_damped(hover_model_with_feedthrough):
+    """docs/control.md, "Damping": the phase the P pitch law has at its crossover, the
+    best ζ over a grid of the longitudinal gains, and the 2 Hz velocity-loop mode against
+    the forward integral gain."""
+    model = hover_model_with_feedthrough
+    s = 74.5j
+    g_hat = (1.873 * s + 10.08) / (s * s + 20.5 * s + 134.3)  # Eq. 27 (DC gain: no phase)
+    margins = analysis.loop_margins(model, load("hover_paper"), 0)  # stroke_mean
+    print(f"Ĝ(74.5 rad/s) phase {math.degrees(np.angle(g_hat)):+.2f}°; pitch loop: "
+          f"crossover {margins['crossover']:.2f} rad/s, phase margin "
+          f"{margins['phase_margin']:.2f}°")
+    assert math.degrees(np.angle(g_hat)) == pytest.approx(-78.4, abs=0.05)
+    assert margins["crossover"] == pytest.approx(74.5, abs=0.05)
+    assert margins["phase_margin"] == pytest.approx(7.9, abs=0.05)
+    scenario = load("hover_paper")
+    c = scenario.controller
+    best = (-math.inf, None)
+    for gains in itertools.product((0.004, 0.008, 0.016, 0.032), (-0.2, -1.0, -5.0),
+                                   (-2.0, -8.0, -30.0), (-30.0, -100.0, -300.0)):
+        (c.angular_rate.gain_pitch, c.forward_velocity.gain_d, c.forward_velocity.gain_p,
+         c.forward_velocity.gain_i) = gains
+        best = max(best, (analysis.closed_loop(model, scenario).damping().min(), gains))
+    print(f"best least damping ratio over the grid {best[0]:.4f} at {best[1]}")
+    assert best[0] == pytest.approx(0.078, abs=0.0005)
+    assert best[1] == (0.008, -0.2, -2.0, -100.0)
+    stated_modes = {-300: (-1.25, 2, 14.2, 0.088, 3), -100: (-3.1, 1, 11.2, 0.27, 2)}
+    for gain_i, (re, d_re, im, zeta, d_zeta) in stated_modes.items():
+        got = _mode_near(model, load("hover_paper", [
+            f"controller.forward_velocity.gain_i={gain_i}"]), im)
+        print(f"forward integral {gain_i}: 2 Hz mode {got:.3f}, ζ {-got.real / abs(got):.4f}")
+        assert got.real == pytest.approx(re, abs=0.5 * 10.0**-d_re)
+        assert got.imag == pytest.approx(im, abs=0.05)
+        assert -got.real / abs(got) == pytest.approx(zeta, abs=0.5 * 10.0**-d_zeta)

@@ -48,7 +48,7 @@ def test_paper_chain_presets_figures():
     assert hover["t"][-1] == pytest.approx(2.0)
     assert max_distance(hover) * 1e3 == pytest.approx(**stated(8.1, 1))
     assert vz[settled].mean() == pytest.approx(**stated(0.1000, 4))
-    assert vz[settled].std() == pytest.approx(**stated(0.0003, 4))
+    assert vz[settled].std() == pytest.approx(**stated(0.0002, 4))
 
 
 @pytest.mark.parametrize(("name", "r_stated", "ratio_stated"),
@@ -272,7 +272,7 @@ def test_hover_settles_at_the_body_angle_of_docs_conventions_md():
 # after 0.5 s of the presets that hold an attitude, against issue 10's target of 0.5°
 # amplitude, and the heading rate after a lateral disturbance (target: within 1 °/s).
 PITCH_SWING = {"hover": 6.5, "hover_halteres": 2.0, "hover_paper": 5.5,
-               "vertical_velocity_step_paper": 3.9, "gust_rejection": 8.4,
+               "vertical_velocity_step_paper": 1.1, "gust_rejection": 8.4,
                "altitude_hold": 6.6, "vertical_velocity_step": 3.0}
 HEADING_RATE = {"gust_rejection": -0.5, "lateral_step": -8.8, "hover": 0.0, "hover_paper": 0.0}
 
