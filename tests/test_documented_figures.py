@@ -48,7 +48,7 @@ def test_paper_chain_presets_figures():
     assert hover["t"][-1] == pytest.approx(2.0)
     assert max_distance(hover) * 1e3 == pytest.approx(**stated(8.1, 1))
     assert vz[settled].mean() == pytest.approx(**stated(0.1000, 4))
-    assert vz[settled].std() == pytest.approx(**stated(0.0003, 4))
+    assert vz[settled].std() == pytest.approx(**stated(0.0002, 4))
 
 
 @pytest.mark.parametrize(("name", "r_stated", "ratio_stated"),
@@ -76,6 +76,23 @@ def test_forward_step_speed_and_body_angles():  # Fig. 11
     assert pitch[0] == pytest.approx(**stated(45, 0))
     assert pitch.min() == pytest.approx(**stated(33, 0))
     assert settled_mean(r["t"], pitch, 0.5) == pytest.approx(**stated(39.4, 1))
+
+
+def test_forward_step_paper_speed_body_angles_and_pitch_swing():  # Fig. 11, paper chain
+    f, r = preset_run("forward_step_paper")
+    t, pitch = r["t"], np.degrees(r["pitch"])
+    speed = settled_mean(t, r["vx"], 0.5)
+    vx = wingbeat_average(t, r["vx"], f)
+    outside = t[(np.abs(vx - 0.3) > 0.03) & (t < t[-1] - 0.01)]
+    swing = np.degrees(np.ptp(wingbeat_average(t, r["pitch"], f)[(t > 1.0) & (t < t[-1] - 0.01)]))
+    print(f"forward_step_paper {speed:.4f} m/s, within ±10 % from {outside[-1]:.3f} s; body "
+          f"angle {pitch[0]:.2f}° → {pitch.min():.2f}° → {settled_mean(t, pitch, 0.5):.2f}°; "
+          f"pitch swing after 1 s {swing:.3f}° peak to peak")
+    assert speed == pytest.approx(**stated(0.300, 3))
+    assert outside[-1] == pytest.approx(**stated(0.75, 2))
+    assert (pitch[0], pitch.min()) == pytest.approx((45, 30), abs=0.5)
+    assert settled_mean(t, pitch, 0.5) == pytest.approx(**stated(39.8, 1))
+    assert swing == pytest.approx(**stated(1.4, 1))
 
 
 # docs/control.md: steady body angle at 0.1–0.6 m/s (`forward_step`, last 0.5 s).
@@ -255,9 +272,9 @@ def test_hover_settles_at_the_body_angle_of_docs_conventions_md():
 # after 0.5 s of the presets that hold an attitude, against issue 10's target of 0.5°
 # amplitude, and the heading rate after a lateral disturbance (target: within 1 °/s).
 PITCH_SWING = {"hover": 6.5, "hover_halteres": 2.0, "hover_paper": 5.5,
-               "vertical_velocity_step_paper": 3.9, "gust_rejection": 8.4,
+               "vertical_velocity_step_paper": 1.1, "gust_rejection": 8.4,
                "altitude_hold": 6.6, "vertical_velocity_step": 3.0}
-HEADING_RATE = {"gust_rejection": -0.5, "lateral_step": -8.8, "hover": 0.0, "hover_paper": 0.3}
+HEADING_RATE = {"gust_rejection": -0.5, "lateral_step": -8.8, "hover": 0.0, "hover_paper": 0.0}
 
 
 def test_pitch_swing_and_heading_rate_figures():
