@@ -422,9 +422,13 @@ class FlightController:
             if block.config.enabled:
                 rate_sp, target = block.step(t, est, dt)
                 for axis, weight in block.config.rate_axes(default).items():
-                    sp[axis] = ref[axis] = weight * rate_sp
                     if axis == "yaw" and block.config.axis == "bank":
+                        # A bank's yaw part adds to the yaw set-point (a saccade's, say).
                         bank_yaw = weight * rate_sp
+                        sp[axis] += bank_yaw
+                        ref[axis] += bank_yaw
+                    else:
+                        sp[axis] = ref[axis] = weight * rate_sp
                 sig[f"setpoint_{block.estimate}"] = target
         sp_pitch, sp_yaw, sp_roll = sp["pitch"], sp["yaw"], sp["roll"]
         if c.tunnel.enabled:

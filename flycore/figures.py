@@ -11,7 +11,9 @@ from flycore.analysis import settled_mean, wingbeat_average
 from flycore.scenario import load
 from flycore.simulation import Simulation
 
-SPEEDS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6)  # m/s, forward-speed set-points of the sweep
+# m/s, forward-speed set-points of the sweep: the presets' gains are chosen about hover and
+# 0.3 m/s; from ≈ 0.5 m/s their lateral loop no longer holds (docs/control.md).
+SPEEDS = (0.1, 0.2, 0.3, 0.4)
 
 
 def _run(name: str, overrides=(), progress=None):

@@ -264,16 +264,15 @@ class Simulation:
 
     def _wingbeat_rates(self) -> np.ndarray:
         """Named body rates of the net rotation over the last wingbeat (1/f₀, in control
-        samples): log(R(t − T)ᵀ R(t)) / T, in the body frame."""
+        samples): log(R(t − T)ᵀ R(t)) / T, in the body frame. Zero until a whole wingbeat
+        of attitudes is held: part of a wingbeat carries its ripple (≈ 16 rad/s rms)."""
         period = self.control_period * self.plant.dt
         n = max(1, round(1.0 / (self.plant.f0 * period)))
         self.attitudes.append(exp_so3(self.plant.skel.getPositions()[0:3]))
         del self.attitudes[:-(n + 1)]
-        first = self.attitudes[0]
-        span = (len(self.attitudes) - 1) * period
-        if span == 0:
+        if len(self.attitudes) <= n:
             return np.zeros(3)
-        return named_rates(log_so3(first.T @ self.attitudes[-1]) / span)
+        return named_rates(log_so3(self.attitudes[0].T @ self.attitudes[-1]) / (n * period))
 
     def _control(self) -> None:
         est = self.perceived()

@@ -6,27 +6,30 @@
 name: pitch_rate_sine
 description: >
   Tracking of a sinusoidal pitch-rate command (6 rad/s, 3 Hz) by the angular-velocity
-  controller (paper Fig. 10), with altitude hold. Ideal rate sensing. It has no velocity
-  loop (as in the paper's Fig. 10), so the fly drifts backwards while it tracks the
-  pitch-rate command.
+  controller (paper Fig. 10), with altitude hold. Ideal rate sensing. It has no
+  forward-velocity loop (as in the paper's Fig. 10), so the fly drifts backwards while
+  it tracks the pitch-rate command; lateral velocity is held by banking.
 duration: 1.0
 # The state at t = 0: position (m), velocity (m/s), angles in degrees.
 initial:
   body_angle_deg: 45.0
+  start: trimmed  # no start-up kick (docs/control.md)
 # Closed-loop control (flycore.control); set-points and gains have ranges (docs).
 controller:
-  # Where the estimates come from: halteres or ideal (true state low-passed) rates.
+  # Estimates (docs/control.md): rates as the net rotation over the last wingbeat,
+  # translation low-passed over 5 ms and averaged over a wingbeat.
   sensing:
-    rates: ideal
+    rates: wingbeat
     time_constant: 0.005
+    translation_window: 0.005
   # Eqs. 29-31: rate errors (rad/s) to the pitch, yaw, roll modes (rad per rad/s).
   angular_rate:
-    gain_pitch: 0.008
-    gain_yaw: -0.008
-    gain_roll: -0.016
-    integral_pitch: 0.6
-    integral_yaw: -0.4
-    integral_roll: -0.8
+    gain_pitch: 0.0054
+    gain_yaw: -0.02089
+    gain_roll: -0.004533
+    integral_pitch: 0.3801
+    integral_yaw: -0.1113
+    integral_roll: -0.3451
     mixing:
     - - 0.48864
       - -0.41596
@@ -39,17 +42,17 @@ controller:
   # Eq. 32: forward-velocity error (m/s) to the pitch-rate set-point.
   forward_velocity:
     enabled: false
-    gain_p: -8.0
-    gain_d: -0.75
-    gain_i: -2.0
+    gain_p: -16.13
+    gain_d: -0.8709
+    gain_i: -0.7077
     setpoint: 0.0
-  # Eq. 32 for the sideways velocity (m/s), here through banking (axis: roll).
+  # Eq. 32 for the sideways velocity (m/s), here by banking about the horizontal axis (axis: bank).
   lateral_velocity:
-    enabled: false
-    axis: roll
-    gain_p: -4.0
-    gain_d: -2.0
-    gain_i: -0.5
+    enabled: true
+    axis: bank
+    gain_p: -16.47
+    gain_d: -2.506
+    gain_i: -0.8629
     setpoint: 0.0
   # Eqs. 35-36: altitude error (m) to wingbeat frequency (Hz) and amplitude (rad).
   altitude:

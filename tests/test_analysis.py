@@ -231,7 +231,10 @@ def test_linear_figures_of_docs_control_md(hover_model, hover_model_with_feedthr
     tilt = (m.A[row["vx"], row["pitch"]], m.A[row["vy"], row["roll"]], m.A[row["vy"], row["yaw"]])
     assert tilt == pytest.approx((-9.81, -6.81, 7.06), abs=0.005)
     stated = {  # preset: (ζ, decimals, eigenvalue, its decimals)
-        "hover": (0.27, 2, -50 + 176j, 0), "altitude_hold": (0.27, 2, -50 + 176j, 0),
+        "hover": (0.531, 3, -271 + 432j, 0), "altitude_hold": (0.531, 3, -271 + 432j, 0),
+        "lateral_step": (0.531, 3, None, 0), "gust_rejection": (0.531, 3, None, 0),
+        "forward_step": (0.531, 3, None, 0), "pitch_rate_sine": (0.531, 3, None, 0),
+        "vertical_velocity_step": (0.531, 3, None, 0),
         "hover_paper": (0.070, 3, -5.3 + 74.4j, 1),
         "vertical_velocity_step_paper": (0.066, 3, None, 0),
         "hover_halteres": (0.547, 3, -136 + 208j, 0),
@@ -254,9 +257,11 @@ def test_linear_figures_of_docs_control_md(hover_model, hover_model_with_feedthr
     corrected = analysis.closed_loop(hover_model_with_feedthrough, load("hover_halteres", [
         "controller.sensing.sideslip_roll=10.4", "controller.sensing.sideslip_yaw=-13.1"]))
     assert corrected.damping().min() == pytest.approx(0.091, abs=0.0005)
-    for name in ("pitch_rate_sine", "forward_step"):  # no lateral loop: a real mode +4.0
-        got = _least_damped(m, name)
-        assert (got.real, got.imag) == pytest.approx((4.0, 0.0), abs=0.05)
+    # The shared gains were chosen about hover and 0.3 m/s forward flight together.
+    forward = analysis.linearize(load("forward_step"), forward_speed=0.3)
+    got = _least_damped(forward, "forward_step")
+    print(f"forward_step about 0.3 m/s: least damped {got:.2f}, ζ {-got.real / abs(got):.4f}")
+    assert -got.real / abs(got) == pytest.approx(0.532, abs=0.0005)
 
 
 def test_drift_of_a_pitch_rate_bias_with_and_without_the_forward_integral(hover_model):

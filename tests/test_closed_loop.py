@@ -57,12 +57,12 @@ def test_vertical_velocity_step_without_steady_error():  # Fig. 12
     assert np.all(np.abs(vz[settled] - 0.1) < 0.01)
 
 
-def test_hover_stays_within_6_mm_for_2_s():
+def test_hover_stays_within_3_mm_for_2_s():
     _, r = run("hover")
     dev = np.sqrt(r["x"] ** 2 + r["y"] ** 2 + r["z"] ** 2)
     print(f"max distance from start over {r['t'][-1]:.1f} s: {dev.max() * 1e3:.2f} mm")
     assert r["t"][-1] >= 2.0
-    assert dev.max() < 6e-3  # 5.3 mm measured (docs/control.md, asserted to 0.1 mm there)
+    assert dev.max() < 3e-3  # 1.9 mm measured (docs/control.md, asserted to 0.1 mm there)
 
 
 def test_hover_recovers_from_a_lateral_step_gust():

@@ -196,3 +196,15 @@ def test_sideslip_correction_removes_its_term_from_the_roll_and_yaw_estimates():
                        angular_rate={"gain_yaw": -0.02, "gain_roll": -0.03})
     fresh.load_state_dict(state)
     assert fresh.sideslip.x == pytest.approx(c.sideslip.x)
+
+
+def test_a_banking_lateral_loop_adds_its_yaw_part_to_the_yaw_set_point():
+    """A yaw-rate command (a saccade) survives a lateral loop with axis: bank: the yaw
+    set-point is the command plus −sin β of the bank; the roll set-point is cos β of it
+    (hand values, β = 45°, bank output −1·(0 − 0.5) = 0.5 rad/s)."""
+    c = controller(angular_rate={"setpoint_yaw_rate": 2.0},
+                   lateral_velocity={"enabled": True, "axis": "bank", "gain_p": -1.0})
+    c.step(0.0, ZERO | {"lateral_velocity": 0.5}, 1e-3)
+    h = math.sqrt(0.5)
+    assert c.signals["setpoint_yaw_rate"] == pytest.approx(2.0 - 0.5 * h)
+    assert c.signals["setpoint_roll_rate"] == pytest.approx(0.5 * h)

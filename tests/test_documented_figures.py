@@ -32,7 +32,7 @@ def test_hover_presets_stay_within_the_stated_distance():
     print(f"hover {max_distance(hover) * 1e3:.3f} mm, hover_halteres "
           f"{max_distance(halteres) * 1e3:.3f} mm over 2 s; haltere pitch bias {bias:+.3f} rad/s")
     assert hover["t"][-1] == pytest.approx(2.0) and halteres["t"][-1] == pytest.approx(2.0)
-    assert max_distance(hover) * 1e3 == pytest.approx(**stated(5.3, 1))
+    assert max_distance(hover) * 1e3 == pytest.approx(**stated(1.9, 1))
     assert max_distance(halteres) * 1e3 == pytest.approx(**stated(7.0, 1))
     assert bias == pytest.approx(**stated(-0.75, 2))
 
@@ -52,7 +52,7 @@ def test_paper_chain_presets_figures():
 
 
 @pytest.mark.parametrize(("name", "r_stated", "ratio_stated"),
-                         [("pitch_rate_sine", 0.93, 1.01), ("pitch_rate_sine_paper", 0.94, 1.17)])
+                         [("pitch_rate_sine", 0.95, 0.95), ("pitch_rate_sine_paper", 0.94, 1.17)])
 def test_pitch_rate_tracking_correlation_and_gain(name, r_stated, ratio_stated):  # Fig. 10
     f, r = preset_run(name)
     t = r["t"]
@@ -72,10 +72,10 @@ def test_forward_step_speed_and_body_angles():  # Fig. 11
     speed = settled_mean(r["t"], r["vx"], 0.5)
     print(f"{speed:.4f} m/s; body angle {pitch[0]:.2f}° → {pitch.min():.2f}° → "
           f"{settled_mean(r['t'], pitch, 0.5):.2f}°")
-    assert speed == pytest.approx(**stated(0.309, 3))
+    assert speed == pytest.approx(**stated(0.301, 3))
     assert pitch[0] == pytest.approx(**stated(45, 0))
-    assert pitch.min() == pytest.approx(**stated(33, 0))
-    assert settled_mean(r["t"], pitch, 0.5) == pytest.approx(**stated(39.4, 1))
+    assert pitch.min() == pytest.approx(**stated(31, 0))
+    assert settled_mean(r["t"], pitch, 0.5) == pytest.approx(**stated(39.8, 1))
 
 
 def test_forward_step_paper_speed_body_angles_and_pitch_swing():  # Fig. 11, paper chain
@@ -95,8 +95,8 @@ def test_forward_step_paper_speed_body_angles_and_pitch_swing():  # Fig. 11, pap
     assert swing == pytest.approx(**stated(1.4, 1))
 
 
-# docs/control.md: steady body angle at 0.1–0.6 m/s (`forward_step`, last 0.5 s).
-BODY_ANGLES = {0.1: 43.8, 0.2: 41.6, 0.3: 39.4, 0.4: 37.1, 0.5: 34.9, 0.6: 32.7}
+# docs/control.md: steady body angle at 0.1–0.4 m/s (`forward_step`, last 0.5 s).
+BODY_ANGLES = {0.1: 44.0, 0.2: 41.9, 0.3: 39.8, 0.4: 37.55}
 
 
 @pytest.mark.parametrize("v", sorted(BODY_ANGLES))  # one run each: spread over workers
@@ -117,7 +117,7 @@ def test_vertical_step_settles_at_the_stated_speed():  # Fig. 12
     settled = (t > 0.8) & (t < t[-1] - 0.01)
     print(f"{vz[settled].mean():.5f} ± {vz[settled].std():.5f} m/s")
     assert vz[settled].mean() == pytest.approx(**stated(0.1000, 4))
-    assert vz[settled].std() == pytest.approx(**stated(0.0008, 4))
+    assert vz[settled].std() == pytest.approx(**stated(0.0002, 4))
 
 
 def test_altitude_hold_rises_to_its_step_with_the_stated_steady_error():
@@ -130,7 +130,7 @@ def test_altitude_hold_rises_to_its_step_with_the_stated_steady_error():
           f"{z[last].std() * 1e3:.3f} mm, steady error {error * 1e3:.3f} mm; "
           f"peak {z.max() * 1e3:.2f} mm")
     assert r["setpoint_altitude"][-1] == 0.010
-    assert error * 1e3 == pytest.approx(**stated(1.4, 1))  # PD: a steady error remains
+    assert error * 1e3 == pytest.approx(**stated(1.3, 1))  # PD: a steady error remains
     assert z[last].std() < 0.1e-3  # settled
     assert z.max() < 0.010  # rises without overshooting the set-point
 
@@ -150,13 +150,13 @@ def test_lateral_step_banks_and_reaches_the_stated_speed():
           f"after 0.8 s roll within ±{np.abs(np.degrees(r['roll'][after])).max():.2f}°, "
           f"speed {vy[after & (t < t[-1] - 0.01)].min():.3f}–{vy[after].max():.3f} m/s; "
           f"last 0.5 s {vy[last].mean():.4f} m/s; heading {np.degrees(r['yaw'][-1]):+.2f}°")
-    assert reach == pytest.approx(**stated(0.7, 1))
+    assert reach == pytest.approx(**stated(0.27, 2))
     # Left wing down (roll < 0) while it accelerates: on average, and at the deepest.
-    assert roll[accelerating].mean() == pytest.approx(**stated(-2.4, 1))
-    assert roll[accelerating].min() == pytest.approx(**stated(-4.7, 1))
-    assert vy[last].mean() == pytest.approx(**stated(0.089, 3))
-    assert np.abs(np.degrees(r["roll"][after])).max() == pytest.approx(**stated(13, 0))
-    assert np.degrees(r["yaw"][-1]) == pytest.approx(**stated(8, 0))
+    assert roll[accelerating].mean() == pytest.approx(**stated(-7.0, 1))
+    assert roll[accelerating].min() == pytest.approx(**stated(-7.3, 1))
+    assert vy[last].mean() == pytest.approx(**stated(0.100, 3))
+    assert np.abs(np.degrees(r["roll"][after])).max() == pytest.approx(**stated(1.8, 1))
+    assert np.degrees(r["yaw"][-1]) == pytest.approx(**stated(-3.1, 1))
 
 
 def test_gust_rejection_altitude_loss_and_recovery():
@@ -166,8 +166,8 @@ def test_gust_rejection_altitude_loss_and_recovery():
     late = t > t[-1] - 0.3
     print(f"altitude loss {-r['z'].min() * 1e3:.3f} mm; ground speed in the last 0.3 s "
           f"≤ {v[late].max():.4f} m/s")
-    assert -r["z"].min() * 1e3 == pytest.approx(**stated(1.6, 1))
-    assert v[late].max() == pytest.approx(**stated(0.031, 3))
+    assert -r["z"].min() * 1e3 == pytest.approx(**stated(2.3, 1))
+    assert v[late].max() == pytest.approx(**stated(0.0046, 4))
 
 
 def tunnel_figures(r):
@@ -269,22 +269,26 @@ def test_hover_settles_at_the_body_angle_of_docs_conventions_md():
 
 
 # docs/control.md, "Flight quality": the wingbeat-averaged pitch swing (peak to peak)
-# after 0.5 s of the presets that hold an attitude, against issue 10's target of 0.5°
-# amplitude, and the heading rate after a lateral disturbance (target: within 1 °/s).
-PITCH_SWING = {"hover": 6.5, "hover_halteres": 2.0, "hover_paper": 5.5,
-               "vertical_velocity_step_paper": 1.1, "gust_rejection": 8.4,
-               "altitude_hold": 6.6, "vertical_velocity_step": 3.0}
-HEADING_RATE = {"gust_rejection": -0.5, "lateral_step": -8.8, "hover": 0.0, "hover_paper": 0.0}
+# from a time on (after 0.5 s; the step and gust presets also once their transient has
+# passed), against issue 10's target of 0.5° amplitude (1.0° peak to peak), and the
+# heading rate over the last 0.5 s (target: within 1 °/s of the set-point, 0, after a
+# lateral disturbance).
+PITCH_SWING = {("hover", 0.5): 0.10, ("hover_halteres", 0.5): 2.0, ("hover_paper", 0.5): 5.5,
+               ("vertical_velocity_step_paper", 0.5): 1.1, ("altitude_hold", 0.5): 0.285,
+               ("vertical_velocity_step", 0.5): 0.21, ("lateral_step", 0.5): 0.25,
+               ("forward_step", 1.0): 0.18, ("gust_rejection", 0.5): 4.75,
+               ("gust_rejection", 1.5): 0.095}
+HEADING_RATE = {"gust_rejection": -0.1, "lateral_step": 0.4, "hover": 0.0, "hover_paper": 0.0}
 
 
 def test_pitch_swing_and_heading_rate_figures():
-    for name, swing in PITCH_SWING.items():
+    for (name, after), swing in PITCH_SWING.items():
         f, r = preset_run(name)
         t = r["t"]
-        sel = (t > 0.5) & (t < t[-1] - 0.01)
+        sel = (t > after) & (t < t[-1] - 0.01)
         got = np.degrees(np.ptp(wingbeat_average(t, r["pitch"], f)[sel]))
-        print(f"{name}: wingbeat-averaged pitch swings {got:.3f}° peak to peak after 0.5 s")
-        assert got == pytest.approx(**stated(swing, 1))
+        print(f"{name}: wingbeat-averaged pitch swings {got:.3f}° peak to peak after {after} s")
+        assert got == pytest.approx(**stated(swing, len(str(swing).split(".")[1])))
     for name, rate in HEADING_RATE.items():
         _, r = preset_run(name)
         t = r["t"]
@@ -292,5 +296,5 @@ def test_pitch_swing_and_heading_rate_figures():
         got = np.degrees(np.polyfit(t[late], r["yaw"][late], 1)[0])
         print(f"{name}: heading turns at {got:+.3f} °/s over the last 0.5 s")
         assert got == pytest.approx(**stated(rate, 1))
-        if name == "gust_rejection":  # issue 10: within 1 °/s of its set-point (0)
+        if name in ("gust_rejection", "lateral_step"):  # issue 10: within 1 °/s of 0
             assert abs(got) <= 1.0

@@ -138,7 +138,7 @@ def test_gains_patch_is_validated_whole(client):
     # One good and one bad value: a 422 naming the bad one, and neither applied.
     r = client.patch("/gains", json={"forward_velocity": {"gain_p": -5.0, "gain_q": 1}})
     assert r.status_code == 422 and r.json()["field"] == "controller.forward_velocity.gain_q"
-    assert client.get("/gains").json()["forward_velocity"]["gain_p"] == -8.0
+    assert client.get("/gains").json()["forward_velocity"]["gain_p"] == -16.13
     r = client.patch("/gains", json={"angular_rate": {"gain_pitch": "fast"}})
     assert r.status_code == 422 and r.json()["field"] == "controller.angular_rate.gain_pitch"
 
