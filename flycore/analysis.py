@@ -377,12 +377,22 @@ class _Loop:
         if any(self.slip):
             names += [f"slip_filter{k}" for k in range(self.slip_filter[0].shape[0])]
         self.slip_in = 0.0  # its input at the last commands() call
+        # angular_rate.derivative_*: the rate estimates through 1/(τ_d s + 1); the
+        # derivative term is −(ω̂ − z)/τ_d = −s ω̂/(τ_d s + 1).
+        r = cfg.angular_rate
+        self.lead = np.array([r.derivative_roll, r.derivative_pitch, r.derivative_yaw])
+        self.tau_d = r.derivative_time_constant
+        self.i_lead = len(names)
+        if self.lead.any():
+            names += ["roll_rate_lead", "pitch_rate_lead", "yaw_rate_lead"]
+        self.lead_in = np.zeros(3)  # the rate estimates at the last commands() call
         self.i_int = len(names)
         names += ["int_pitch", "int_yaw", "int_roll", "int_forward", "int_lateral",
                   "int_vertical", "int_altitude"]
         self.names = names
         self.n = len(names)
         self.rate_bias = np.zeros(3)  # constant error of the (roll, pitch, yaw) estimates
+        self.rate_setpoint = np.zeros(3)  # scheduled (roll, pitch, yaw) rate set-points
         self.speed, self.heading = lp.forward_speed, lp.heading_row()
 
     def rates_filtered(self, x: np.ndarray) -> np.ndarray:
@@ -431,8 +441,12 @@ class _Loop:
             self.slip_in = v_est[1]
             v_slip = c_ @ xs + d * v_est[1]
             est_rates = est_rates - np.array([self.slip[0], 0.0, self.slip[1]]) * v_slip
+        lead = np.zeros(3)  # −dω̂/dt through the low-pass (roll, pitch, yaw)
+        if self.lead.any():
+            self.lead_in = est_rates
+            lead = -(est_rates - x[self.i_lead: self.i_lead + 3]) / self.tau_d
         integ = x[self.i_int: self.i_int + 7]
-        sp = {"pitch": 0.0, "yaw": 0.0, "roll": 0.0}
+        sp = dict(zip(RATE_AXES, self.rate_setpoint, strict=True))
         rates_int = np.zeros(7)
         for k, (block, default, comp) in enumerate(
                 ((c.forward_velocity, "pitch", 0), (c.lateral_velocity, "yaw", 1))):
@@ -449,9 +463,11 @@ class _Loop:
             e = np.array([sp["pitch"] - est_rates[1], sp["yaw"] - est_rates[2],
                           sp["roll"] - est_rates[0]])
             rates_int[0:3] = e
-            modes[0] = r.gain_pitch * e[0] + r.integral_pitch * integ[0]
-            yaw = r.gain_yaw * e[1] + r.integral_yaw * integ[1]
-            roll = r.gain_roll * e[2] + r.integral_roll * integ[2]
+            modes[0] = (r.gain_pitch * e[0] + r.integral_pitch * integ[0]
+                        + r.derivative_pitch * lead[1])
+            yaw = r.gain_yaw * e[1] + r.integral_yaw * integ[1] + r.derivative_yaw * lead[2]
+            roll = (r.gain_roll * e[2] + r.integral_roll * integ[2]
+                    + r.derivative_roll * lead[0])
             (m11, m12), (m21, m22) = r.mixing
             modes[1] = m11 * yaw + m12 * roll
             modes[2] = m21 * yaw + m22 * roll
@@ -497,6 +513,9 @@ class _Loop:
             a, b, _, _ = self.slip_filter
             sl = slice(self.i_slip, self.i_slip + a.shape[0])
             dx[sl] = a @ x[sl] + b * self.slip_in
+        if self.lead.any():
+            sl = slice(self.i_lead, self.i_lead + 3)
+            dx[sl] = (self.lead_in - x[sl]) / self.tau_d
         dx[self.i_int: self.i_int + 7] = integrand
         return dx, modes
 
@@ -596,8 +615,12 @@ def rate_tracking(lp: LinearPlant, scenario: Scenario, frequency: float,
     eye = np.eye(loop.n)
     a = np.column_stack([loop.derivative(eye[i])[0] for i in range(loop.n)])
     k = RATE_AXES.index(axis)
-    # A set-point δ enters the rate law exactly as an estimate error of −δ.
-    loop.rate_bias[k] = -1.0
+    # The set-point enters the rate error; the derivative (flycore.control) acts on the
+    # estimate, and on the set-point too where the command filter smooths it.
+    if cfg.angular_rate.command_filter == "paper":
+        loop.rate_bias[k] = -1.0  # as an estimate error of −δ: into both
+    else:
+        loop.rate_setpoint[k] = 1.0
     b = loop.derivative(np.zeros(loop.n))[0]
     w = 2.0 * math.pi * frequency
     t = complex(np.linalg.solve(1j * w * np.eye(loop.n) - a, b)[3 + k])

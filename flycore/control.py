@@ -83,6 +83,16 @@ class AngularRateConfig(_Config):
     # rate set-points are not filtered.
     command_filter: Literal["none", "paper"] = Field(
         "none", description="response the scheduled set-points pass before the rate law")
+    # Beyond the paper (docs/control.md, "Damping"): a derivative term on the rate
+    # estimate, G_d·d(ω* − ω̂)/dt taken as −dω̂/dt (as the velocity laws' derivative, no
+    # kick from set-point steps), low-passed with `derivative_time_constant`:
+    # G_d s/(τ_d s + 1) on ω̂, so the law P + D is a lead compensator. It restores the
+    # phase G(s) of Eq. 27 takes from the rate estimate. 0 = the paper's P law.
+    derivative_pitch: Gain = _gain(0.0, "G_d (rad per rad/s²)", 1.0)
+    derivative_yaw: Gain = _gain(0.0, "G_d (rad per rad/s²)", 1.0)
+    derivative_roll: Gain = _gain(0.0, "G_d (rad per rad/s²)", 1.0)
+    derivative_time_constant: float = Field(0.002, gt=0, le=1.0, allow_inf_nan=False,
+                                            description="τ_d of the derivative's low-pass (s)")
 
 
 class VelocityConfig(_Config):
@@ -384,6 +394,7 @@ class FlightController:
         self.altitude = ThrottleControl(config.altitude, "altitude", limits)
         self.tunnel = TunnelControl(config.tunnel)
         self.rate_integral = [0.0, 0.0, 0.0]  # ∫(ω* − ω) dt for pitch, yaw, roll (rad)
+        self.rate_lowpass: list[float] | None = None  # ω̂ through 1/(τ_d s + 1) (rad/s)
         self.history: list[list[float]] = []  # last translational estimates (window)
         self.rate_history: list[list[float]] = []  # last rate estimates (rate_window)
         self.reference = SetpointFilter()  # angular_rate.command_filter
@@ -417,11 +428,16 @@ class FlightController:
         ref = dict(sp)
         if rate.command_filter == "paper":
             ref = dict(zip(sp, self.reference.step(list(sp.values()), dt), strict=True))
+        # The derivative term acts on the estimate, and on the filtered scheduled set-point
+        # where there is one (smooth: Ĝ has relative degree 1, so no kick), so that with
+        # the command filter the lead does not shift the tracking.
+        lead_ref = dict(ref) if rate.command_filter == "paper" else dict.fromkeys(sp, 0.0)
         bank_yaw = 0.0  # the yaw part of a banking turn, kept under the tunnel's steering
         for block, default in ((self.forward, "pitch"), (self.lateral, "yaw")):
             if block.config.enabled:
                 rate_sp, target = block.step(t, est, dt)
                 for axis, weight in block.config.rate_axes(default).items():
+                    lead_ref[axis] = 0.0  # a velocity loop's output: not smooth
                     if axis == "yaw" and block.config.axis == "bank":
                         # A bank's yaw part adds to the yaw set-point (a saccade's, say).
                         bank_yaw = weight * rate_sp
@@ -433,6 +449,7 @@ class FlightController:
         sp_pitch, sp_yaw, sp_roll = sp["pitch"], sp["yaw"], sp["roll"]
         if c.tunnel.enabled:
             sp_yaw = ref["yaw"] = self.tunnel.step(est, dt) + bank_yaw
+            lead_ref["yaw"] = 0.0
             sig["estimate_lateral_position"] = self.tunnel.lateral_position(est, dt)
         modes = ModeCommands()
         if rate.enabled:
@@ -441,9 +458,15 @@ class FlightController:
             integral = self.rate_integral
             for i, e in enumerate(errors):
                 integral[i] += e * dt
-            modes.stroke_mean = rate.gain_pitch * errors[0] + rate.integral_pitch * integral[0]
-            yaw = rate.gain_yaw * errors[1] + rate.integral_yaw * integral[1]
-            roll = rate.gain_roll * errors[2] + rate.integral_roll * integral[2]
+            d_pitch, d_yaw, d_roll = self._rate_derivative(
+                (est["pitch_rate"] - lead_ref["pitch"], est["yaw_rate"] - lead_ref["yaw"],
+                 est["roll_rate"] - lead_ref["roll"]), dt)
+            modes.stroke_mean = (rate.gain_pitch * errors[0] + rate.integral_pitch * integral[0]
+                                 + rate.derivative_pitch * d_pitch)
+            yaw = (rate.gain_yaw * errors[1] + rate.integral_yaw * integral[1]
+                   + rate.derivative_yaw * d_yaw)
+            roll = (rate.gain_roll * errors[2] + rate.integral_roll * integral[2]
+                    + rate.derivative_roll * d_roll)
             (a, b), (c_, d) = rate.mixing
             modes.stroke_amplitude_difference = a * yaw + b * roll
             modes.stroke_plane_difference = c_ * yaw + d * roll
@@ -456,6 +479,24 @@ class FlightController:
                    setpoint_roll_rate=sp_roll)
         self.signals = sig
         return modes
+
+    def _rate_derivative(self, rates: tuple[float, float, float], dt: float
+                         ) -> tuple[float, float, float]:
+        """−dy/dt of ``rates`` y (pitch, yaw, roll: the estimates less any filtered
+        scheduled set-point; rad/s) through 1/(τ_d s + 1), in rad/s²: the first-order
+        low-pass z of y (exact discretisation) and its change per sample,
+        −(z_k − z_{k−1})/dt, so the term is G_d s/(τ_d s + 1) on y. Zero on the first
+        sample (the low-pass starts on y)."""
+        rates = list(rates)
+        if self.rate_lowpass is None:
+            self.rate_lowpass = list(rates)
+        alpha = 1.0 - math.exp(-dt / self.config.angular_rate.derivative_time_constant)
+        out = []
+        for i, w in enumerate(rates):
+            step = alpha * (w - self.rate_lowpass[i])
+            self.rate_lowpass[i] += step
+            out.append(-step / dt)
+        return out[0], out[1], out[2]
 
     def _window(self, est: dict, dt: float) -> dict:
         """The estimates with the translational ones averaged over the last
@@ -480,6 +521,7 @@ class FlightController:
             "vertical": (self.vertical.integral, self.vertical.derivative.last),
             "altitude": (self.altitude.integral, self.altitude.derivative.last),
             "signals": dict(self.signals), "rate_integral": list(self.rate_integral),
+            "rate_lowpass": None if self.rate_lowpass is None else list(self.rate_lowpass),
             "tunnel": (self.tunnel.yaw_rate, self.tunnel.position),
             "reference": self.reference.x.tolist(),
             "sideslip": self.sideslip.x.tolist(),
@@ -492,6 +534,8 @@ class FlightController:
         self.altitude.integral, self.altitude.derivative.last = s["altitude"]
         self.signals = dict(s["signals"])
         self.rate_integral = list(s["rate_integral"])
+        lowpass = s.get("rate_lowpass")
+        self.rate_lowpass = None if lowpass is None else list(lowpass)
         self.history = [list(h) for h in s.get("history", [])]
         self.rate_history = [list(h) for h in s.get("rate_history", [])]
         self.tunnel.yaw_rate, self.tunnel.position = s["tunnel"]

@@ -14,7 +14,10 @@ description: >
   translational estimates are averaged over one wingbeat, the haltere estimates'
   sideslip term is removed with the lateral-velocity estimate
   (controller.sensing.sideslip_roll, sideslip_yaw), and the roll and yaw laws are the
-  hover preset's (PI, decoupled by the measured mixing, lateral velocity by banking).
+  hover preset's structure (PI, decoupled by the measured mixing, lateral velocity by
+  banking); every rate law carries a derivative (lead) term on the rate estimates,
+  averaged over one wingbeat first (controller.angular_rate.derivative_*,
+  controller.sensing.rate_window), which gives back the phase G(s) takes.
   Pitch gain from the linear model's tracking response (docs/control.md).
 duration: 1.0
 initial:
@@ -28,23 +31,29 @@ controller:
     rates: halteres
     time_constant: 0.005
     translation_window: 0.005
+    rate_window: 0.005   # the wingbeat's mean rate: no ripple into the derivative
     # The sideslip the Coriolis estimates rectify (roll, yaw; rad/s per m/s), measured
     # hovering by flycore.analysis.haltere_feedthrough; without it the fly is laterally
     # unstable (docs/control.md).
     sideslip_roll: 10.4
     sideslip_yaw: -13.1
   angular_rate:
-    gain_pitch: 0.016
-    integral_pitch: 0.0   # Eq. 30: P
-    gain_yaw: -0.008
-    gain_roll: -0.016
-    integral_yaw: -0.4
-    integral_roll: -0.8
+    gain_pitch: 0.024
+    integral_pitch: 0.0   # Eq. 30: P, plus the lead below
+    # Beyond the paper: a derivative (lead) term on the rate estimates, which
+    # G(s) has lagged by ~80 deg at the pitch crossover (docs/control.md, Damping).
+    derivative_pitch: 2.0e-4
+    derivative_yaw: -1.0e-4
+    derivative_roll: -1.8e-4
+    gain_yaw: -0.0077
+    gain_roll: -0.0096
+    integral_yaw: -0.38
+    integral_roll: -0.80
     mixing: [[0.48864, -0.41596], [0.60073, 0.48864]]
     setpoint_pitch_rate: {kind: sine, amplitude: 6.0, frequency: 3.0}
     command_filter: paper   # the command through G(s)/G(0), as the estimate
   forward_velocity: {enabled: false}
-  lateral_velocity: {enabled: true, axis: roll, gain_p: -4.0, gain_d: -2.0, gain_i: -0.5,
+  lateral_velocity: {enabled: true, axis: roll, gain_p: -3.1, gain_d: -1.9, gain_i: -0.46,
                      setpoint: 0.0}
   altitude:
     enabled: true

@@ -66,6 +66,31 @@ def test_analyse_command_prints_modes_and_margins(capsys):
     assert "pitch mode" in out and "minimum damping ratio" in out and "phase margin" in out
 
 
+# The P law of Eq. 30 with the gains the `*_paper` presets had before the rate lead
+# (docs/control.md, "Damping"): the figures of the P-law analysis are stated for these.
+P_LAW = ["controller.angular_rate.derivative_pitch=0", "controller.angular_rate.derivative_yaw=0",
+         "controller.angular_rate.derivative_roll=0", "controller.sensing.rate_window=0",
+         "controller.angular_rate.gain_yaw=-0.008", "controller.angular_rate.gain_roll=-0.016",
+         "controller.angular_rate.integral_yaw=-0.4", "controller.angular_rate.integral_roll=-0.8",
+         "controller.lateral_velocity.gain_p=-4", "controller.lateral_velocity.gain_d=-2",
+         "controller.lateral_velocity.gain_i=-0.5"]
+P_LAW_FORWARD = ["controller.angular_rate.gain_pitch=0.008",
+                 "controller.forward_velocity.gain_p=-8", "controller.forward_velocity.gain_d=-0.2"]
+
+
+def p_law_overrides(name: str) -> list[str]:
+    """The former P-law gains of a `*_paper` preset (forward integral: −300 in hover,
+    −100 in the steps; G_p 0.016 in pitch_rate_sine_paper)."""
+    if name == "pitch_rate_sine_paper":
+        return P_LAW + ["controller.angular_rate.gain_pitch=0.016"]
+    return P_LAW + P_LAW_FORWARD + [
+        f"controller.forward_velocity.gain_i={-300 if name == 'hover_paper' else -100}"]
+
+
+def p_law(name: str, *extra: str):
+    return load(name, p_law_overrides(name) + list(extra))
+
+
 def test_rate_tracking_through_g_tends_to_the_inverse_filter_and_the_set_point_filter_undoes_it(
         hover_model):
     """A P law closed through G(s) at high gain drives ω → ω*/Ĝ(jω), Ĝ = G/G(0); hand
@@ -76,9 +101,9 @@ def test_rate_tracking_through_g_tends_to_the_inverse_filter_and_the_set_point_f
     g_hat = (1.873 * s + 10.08) / (s * s + 20.5 * s + 134.3) / (10.08 / 134.3)
     high = ["controller.angular_rate.gain_pitch=1.0"]
     raw = analysis.rate_tracking(
-        hover_model, load("pitch_rate_sine_paper", high + [
-            "controller.angular_rate.command_filter=none"]), 3.0)
-    filtered = analysis.rate_tracking(hover_model, load("pitch_rate_sine_paper", high), 3.0)
+        hover_model, p_law("pitch_rate_sine_paper", *high,
+            "controller.angular_rate.command_filter=none"), 3.0)
+    filtered = analysis.rate_tracking(hover_model, p_law("pitch_rate_sine_paper", *high), 3.0)
     print(f"G_p = 1: T = {abs(raw):.4f} ∠ {math.degrees(np.angle(raw)):+.2f}° (hand 1/Ĝ "
           f"{abs(1 / g_hat):.4f} ∠ {math.degrees(np.angle(1 / g_hat)):+.2f}°); filtered "
           f"{abs(filtered):.4f} ∠ {math.degrees(np.angle(filtered)):+.2f}°")
@@ -88,7 +113,7 @@ def test_rate_tracking_through_g_tends_to_the_inverse_filter_and_the_set_point_f
               0.024: (1.10, 7)}
     zeta = {}
     for gain, (ratio, phase) in stated.items():
-        scenario = load("pitch_rate_sine_paper", [f"controller.angular_rate.gain_pitch={gain}"])
+        scenario = p_law("pitch_rate_sine_paper", f"controller.angular_rate.gain_pitch={gain}")
         t = analysis.rate_tracking(hover_model, scenario, 3.0)
         zeta[gain] = analysis.closed_loop(hover_model, scenario).damping().min()
         print(f"G_p = {gain}: |T| {abs(t):.4f}, phase {math.degrees(np.angle(t)):+.2f}°, "
@@ -166,9 +191,10 @@ def test_the_rectified_sideslip_predicts_how_fast_hover_paper_turns_away(
     `hover_paper` after a 2e-11 N·m yaw kick at 0.5 s. 25 %, as for the pitch mode."""
     model = hover_model_with_feedthrough
     k = model.feedthrough[:, analysis.STATE_NAMES.index("vy")]
-    lam = _largest_real(model, load("hover_paper", list(NO_SIDESLIP_CORRECTION)))
-    corrected = _largest_real(model, load("hover_paper"))
-    f0, r = preset_run("hover_paper", _kick(0.5), "duration=1.5", *NO_SIDESLIP_CORRECTION)
+    lam = _largest_real(model, p_law("hover_paper", *NO_SIDESLIP_CORRECTION))
+    corrected = _largest_real(model, p_law("hover_paper"))
+    f0, r = preset_run("hover_paper", _kick(0.5), "duration=1.5", *NO_SIDESLIP_CORRECTION,
+                       *p_law_overrides("hover_paper"))
     grown = _growth_rate(f0, r, 0.5)
     print(f"sideslip feedthrough (roll, yaw) {k[0]:+.2f}, {k[2]:+.2f} rad/s per m/s; "
           f"uncorrected hover_paper: linear {lam.real:+.3f} /s, nonlinear {grown:+.3f} /s; "
@@ -193,9 +219,10 @@ def test_the_rectified_sideslip_predicts_the_forward_step_s_sideways_departure(
     correction, kicked at 1.0 s in steady flight, departs sideways (docs/control.md: this
     was Fig. 11's failure on the paper chain); with it the model keeps one slow real mode."""
     model = forward_model_with_feedthrough
-    lam = _largest_real(model, load("forward_step_paper", list(NO_SIDESLIP_CORRECTION)))
-    corrected = _largest_real(model, load("forward_step_paper"))
-    f0, r = preset_run("forward_step_paper", _kick(1.0), *NO_SIDESLIP_CORRECTION)
+    lam = _largest_real(model, p_law("forward_step_paper", *NO_SIDESLIP_CORRECTION))
+    corrected = _largest_real(model, p_law("forward_step_paper"))
+    f0, r = preset_run("forward_step_paper", _kick(1.0), *NO_SIDESLIP_CORRECTION,
+                       *p_law_overrides("forward_step_paper"))
     grown = _growth_rate(f0, r, 1.0)
     k = model.feedthrough[:, analysis.STATE_NAMES.index("vy")]
     print(f"at 0.3 m/s: sideslip feedthrough (roll, yaw) {k[0]:+.2f}, {k[2]:+.2f}; "
@@ -207,7 +234,11 @@ def test_the_rectified_sideslip_predicts_the_forward_step_s_sideways_departure(
 
 
 def _least_damped(model, name: str) -> complex:
-    lam = analysis.closed_loop(model, load(name)).eigenvalues
+    return _least_damped_of(model, load(name))
+
+
+def _least_damped_of(model, scenario) -> complex:
+    lam = analysis.closed_loop(model, scenario).eigenvalues
     lam = lam[np.abs(lam) > 1e-6]
     worst = lam[np.argmin(-lam.real / np.abs(lam))]
     return complex(worst.real, abs(worst.imag))
@@ -235,10 +266,10 @@ def test_linear_figures_of_docs_control_md(hover_model, hover_model_with_feedthr
         "lateral_step": (0.531, 3, None, 0), "gust_rejection": (0.531, 3, None, 0),
         "forward_step": (0.531, 3, None, 0), "pitch_rate_sine": (0.531, 3, None, 0),
         "vertical_velocity_step": (0.531, 3, None, 0),
-        "hover_paper": (0.070, 3, -5.3 + 74.4j, 1),
-        "vertical_velocity_step_paper": (0.066, 3, None, 0),
+        "hover_paper": (0.241, 3, -2.17 + 8.75j, 2),
+        "vertical_velocity_step_paper": (0.241, 3, None, 0),
         "hover_halteres": (0.547, 3, -136 + 208j, 0),
-        "pitch_rate_sine_paper": (0.090, 3, None, 0)}
+        "pitch_rate_sine_paper": (0.241, 3, None, 0)}
     for name, (zeta, dz, lam, dl) in stated.items():
         # The paper-chain presets as `flycore analyse` models them: with the Coriolis
         # estimators' rectified ripple (haltere_feedthrough).
@@ -269,11 +300,11 @@ def test_drift_of_a_pitch_rate_bias_with_and_without_the_forward_integral(hover_
     `hover_paper` 3.3 mm over 2 s on the linear model with its forward integral gain
     −300, and 49 mm with the hover preset's −2."""
     bias = (0.0, -0.7, 0.0)
-    paper = analysis.bias_drift(hover_model, load("hover_paper"), bias)
-    weak = analysis.bias_drift(hover_model, load(
-        "hover_paper", ["controller.forward_velocity.gain_i=-2"]), bias)
-    steps = analysis.bias_drift(hover_model, load(
-        "hover_paper", ["controller.forward_velocity.gain_i=-100"]), bias)
+    paper = analysis.bias_drift(hover_model, p_law("hover_paper"), bias)
+    weak = analysis.bias_drift(hover_model, p_law(
+        "hover_paper", "controller.forward_velocity.gain_i=-2"), bias)
+    steps = analysis.bias_drift(hover_model, p_law(
+        "hover_paper", "controller.forward_velocity.gain_i=-100"), bias)
     print(f"drift over 2 s: gain_i −300 {paper * 1e3:.2f} mm, −100 {steps * 1e3:.2f} mm, "
           f"−2 {weak * 1e3:.1f} mm")
     assert paper * 1e3 == pytest.approx(3.3, abs=0.05)
@@ -317,16 +348,20 @@ def test_why_the_paper_chain_stays_lightly_damped(hover_model_with_feedthrough):
     best ζ over a grid of the longitudinal gains, and the 2 Hz velocity-loop mode against
     the forward integral gain."""
     model = hover_model_with_feedthrough
+    worst = _least_damped_of(model, p_law("hover_paper"))
+    print(f"P law: least damped {worst:.3f}, ζ {-worst.real / abs(worst):.4f}")
+    assert -worst.real / abs(worst) == pytest.approx(0.070, abs=0.0005)
+    assert (worst.real, worst.imag) == pytest.approx((-5.3, 74.4), abs=0.05)
     s = 74.5j
     g_hat = (1.873 * s + 10.08) / (s * s + 20.5 * s + 134.3)  # Eq. 27 (DC gain: no phase)
-    margins = analysis.loop_margins(model, load("hover_paper"), 0)  # stroke_mean
+    margins = analysis.loop_margins(model, p_law("hover_paper"), 0)  # stroke_mean
     print(f"Ĝ(74.5 rad/s) phase {math.degrees(np.angle(g_hat)):+.2f}°; pitch loop: "
           f"crossover {margins['crossover']:.2f} rad/s, phase margin "
           f"{margins['phase_margin']:.2f}°")
     assert math.degrees(np.angle(g_hat)) == pytest.approx(-78.4, abs=0.05)
     assert margins["crossover"] == pytest.approx(74.5, abs=0.05)
     assert margins["phase_margin"] == pytest.approx(7.9, abs=0.05)
-    scenario = load("hover_paper")
+    scenario = p_law("hover_paper")
     c = scenario.controller
     best = (-math.inf, None)
     for gains in itertools.product((0.004, 0.008, 0.016, 0.032), (-0.2, -1.0, -5.0),
@@ -339,9 +374,70 @@ def test_why_the_paper_chain_stays_lightly_damped(hover_model_with_feedthrough):
     assert best[1] == (0.008, -0.2, -2.0, -100.0)
     stated_modes = {-300: (-1.25, 2, 14.2, 0.088, 3), -100: (-3.1, 1, 11.2, 0.27, 2)}
     for gain_i, (re, d_re, im, zeta, d_zeta) in stated_modes.items():
-        got = _mode_near(model, load("hover_paper", [
-            f"controller.forward_velocity.gain_i={gain_i}"]), im)
+        got = _mode_near(model, p_law(
+            "hover_paper", f"controller.forward_velocity.gain_i={gain_i}"), im)
         print(f"forward integral {gain_i}: 2 Hz mode {got:.3f}, ζ {-got.real / abs(got):.4f}")
         assert got.real == pytest.approx(re, abs=0.5 * 10.0**-d_re)
         assert got.imag == pytest.approx(im, abs=0.05)
         assert -got.real / abs(got) == pytest.approx(zeta, abs=0.5 * 10.0**-d_zeta)
+
+
+def test_the_rate_derivative_is_modelled_as_its_lead_filter(hover_model):
+    """angular_rate.derivative_pitch in the linear model: the rate law from the body's
+    pitch rate to ⟨φ⟩ (ideal rates through Plant.smoothed's 1/(τs + 1), no velocity loop)
+    is −[G_p + G_d jω/(τ_d jω + 1)]/(τ jω + 1); hand values at 10, 75 and 300 rad/s."""
+    g_p, g_d, tau_d, tau = 0.01, 1e-4, 0.002, 0.005
+    scenario = load("hover", ["controller.sensing.rates=ideal",
+                              f"controller.sensing.time_constant={tau}",
+                              "controller.forward_velocity.enabled=false",
+                              f"controller.angular_rate.gain_pitch={g_p}",
+                              "controller.angular_rate.integral_pitch=0",
+                              f"controller.angular_rate.derivative_pitch={g_d}",
+                              f"controller.angular_rate.derivative_time_constant={tau_d}"])
+    loop = analysis._Loop(hover_model, scenario)
+    states = [loop.i_rate + loop.nf, loop.i_lead + 1]  # pitch filter, pitch lead state
+    eye = np.eye(loop.n)
+    a = np.array([[loop.derivative(eye[j])[0][i] for j in states] for i in states])
+    c = np.array([loop.commands(eye[j])[0][0] for j in states])
+    b = np.array([loop.derivative(eye[4])[0][i] for i in states])  # from the pitch rate
+    d = loop.commands(eye[4])[0][0]
+    for w in (10.0, 75.0, 300.0):
+        s = 1j * w
+        got = c @ np.linalg.solve(s * np.eye(2) - a, b) + d
+        hand = -(g_p + g_d * s / (tau_d * s + 1)) / (tau * s + 1)
+        print(f"{w} rad/s: model {got:.6f}, hand {hand:.6f}")
+        assert got == pytest.approx(hand, rel=1e-9)
+
+
+def test_the_rate_lead_restores_phase_at_the_pitch_crossover(hover_model_with_feedthrough):
+    """docs/control.md, "Damping": with the derivative (lead) terms `hover_paper`'s pitch
+    loop crosses over at 70.3 rad/s with a 25.7° phase margin (the P law: 7.9°), the
+    bias drift stays 2.0 mm over 2 s, Fig. 10's linear tracking at 3 Hz is 1.09 ∠ +9.8°."""
+    model = hover_model_with_feedthrough
+    margins = analysis.loop_margins(model, load("hover_paper"), 0)
+    drift = analysis.bias_drift(model, load("hover_paper"), (0.0, -0.7, 0.0))
+    t = analysis.rate_tracking(model, load("pitch_rate_sine_paper"), 3.0)
+    print(f"lead: crossover {margins['crossover']:.2f} rad/s, phase margin "
+          f"{margins['phase_margin']:.2f}°; drift {drift * 1e3:.2f} mm; tracking "
+          f"{abs(t):.3f} ∠ {math.degrees(np.angle(t)):+.2f}°")
+    assert margins["crossover"] == pytest.approx(70.3, abs=0.05)
+    assert margins["phase_margin"] == pytest.approx(25.7, abs=0.05)
+    assert drift * 1e3 == pytest.approx(2.0, abs=0.05)
+    assert abs(t) == pytest.approx(1.09, abs=0.005)
+    assert math.degrees(np.angle(t)) == pytest.approx(9.8, abs=0.05)
+
+
+def test_forward_step_paper_modes_about_forward_flight(forward_model_with_feedthrough):
+    """docs/control.md, "Damping": about 0.3 m/s `forward_step_paper` keeps the slow real
+    mode (+0.31 /s, the spiral of the hovering sideslip coefficients) and its least-damped
+    oscillation is at ζ = 0.160."""
+    lam = analysis.closed_loop(forward_model_with_feedthrough,
+                               load("forward_step_paper")).eigenvalues
+    lam = lam[np.abs(lam) > 1e-6]
+    real = lam[np.argmax(lam.real)]
+    oscillating = lam[np.abs(lam.imag) > 1e-6]
+    zeta = (-oscillating.real / np.abs(oscillating)).min()
+    print(f"forward_step_paper at 0.3 m/s: largest real {real:.3f}, least ζ oscillating "
+          f"{zeta:.4f}")
+    assert real.imag == 0 and real.real == pytest.approx(0.31, abs=0.005)
+    assert zeta == pytest.approx(0.160, abs=0.0005)

@@ -208,3 +208,43 @@ def test_a_banking_lateral_loop_adds_its_yaw_part_to_the_yaw_set_point():
     h = math.sqrt(0.5)
     assert c.signals["setpoint_yaw_rate"] == pytest.approx(2.0 - 0.5 * h)
     assert c.signals["setpoint_roll_rate"] == pytest.approx(0.5 * h)
+def test_rate_derivative_is_the_low_passed_slope_of_the_estimate_without_a_kick():
+    """angular_rate.derivative_*: G_d s/(τ_d s + 1) on the estimate. A ramp ω̂ = a t gives
+    −G_d a once the low-pass has settled (a discrete first-order low-pass follows a ramp
+    with a constant lag, so its per-sample change is exactly a·dt); a step of the
+    scheduled set-point moves only the P term (no derivative kick)."""
+    a, g_d, dt = 100.0, 1e-4, 1e-3
+    c = controller(angular_rate={"gain_pitch": 0.0, "derivative_pitch": g_d,
+                                 "derivative_time_constant": 0.002})
+    for i in range(100):  # 50 τ_d
+        m = c.step(i * dt, ZERO | {"pitch_rate": a * i * dt}, dt)
+    assert m.stroke_mean == pytest.approx(-g_d * a, rel=1e-9)
+    c = controller(angular_rate={"gain_pitch": 0.01, "derivative_pitch": g_d,
+                                 "setpoint_pitch_rate": {"kind": "step", "before": 0.0,
+                                                         "after": 2.0, "time": 0.0105}})
+    before = c.step(0.010, ZERO, dt).stroke_mean
+    after = c.step(0.011, ZERO, dt).stroke_mean
+    assert (before, after) == pytest.approx((0.0, 0.01 * 2.0), abs=1e-15)
+    fresh = controller(angular_rate={"gain_pitch": 0.01, "derivative_pitch": g_d})
+    fresh.load_state_dict(c.state_dict())
+    assert fresh.rate_lowpass == c.rate_lowpass
+
+
+def test_with_the_command_filter_the_derivative_acts_on_the_filtered_error():
+    """With command_filter: paper the filtered scheduled set-point is smooth and enters the
+    derivative too: an estimate that equals the filtered command leaves no P and no D
+    term, while a steady estimate under the same command gets the derivative of the
+    filtered command (non-zero while G(s) settles)."""
+    from flycore.control import SetpointFilter
+
+    section = {"gain_pitch": 0.01, "derivative_pitch": 1e-4, "command_filter": "paper",
+               "setpoint_pitch_rate": 3.0}
+    c, still, ref = controller(angular_rate=section), controller(angular_rate=section), \
+        SetpointFilter()
+    worst, moved = 0.0, 0.0
+    for i in range(200):
+        w = ref.step([3.0, 0.0, 0.0], 1e-3)[0]
+        worst = max(worst, abs(c.step(i * 1e-3, ZERO | {"pitch_rate": w}, 1e-3).stroke_mean))
+        moved = max(moved, abs(still.step(i * 1e-3, ZERO, 1e-3).stroke_mean - 0.01 * w))
+    assert worst < 1e-12
+    assert moved > 1e-3  # 1e-4 × the filtered command's slope (tens of rad/s²)

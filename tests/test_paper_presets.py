@@ -74,9 +74,9 @@ def test_with_the_sideslip_correction_hover_paper_rides_out_a_yaw_kick():
           f"over the last 0.5 s (without the sideslip correction {uncorrected:+.2f} °/s); "
           f"|y| ≤ {np.abs(r['y']).max() * 1e3:.2f} mm")
     assert abs(rate) <= 1.0
-    assert abs(uncorrected) > 1.0  # and growing, at ≈ 4/s
-    assert rate == pytest.approx(-0.02, abs=0.005)  # docs/control.md, at its precision
-    assert uncorrected == pytest.approx(3.5, abs=0.05)
+    assert abs(uncorrected) > 1.0  # and growing
+    assert rate == pytest.approx(-0.01, abs=0.005)  # docs/control.md, at its precision
+    assert uncorrected == pytest.approx(9.5, abs=0.05)
 
 
 def pitch_rate_tracking(f0: float, r: dict) -> tuple[float, float]:
@@ -98,17 +98,17 @@ def test_pitch_rate_sine_paper_tracks_the_command():  # Fig. 10
     assert c.max() == pytest.approx(6.0, abs=0.01)  # the command itself, not the filtered
     pitch = np.degrees(r["pitch"])
     print(f"body angle {pitch.min():.2f}°–{pitch.max():.2f}° (no forward-velocity loop)")
-    assert (pitch.min(), pitch.max()) == pytest.approx((20, 76), abs=0.5)  # docs/control.md
+    assert (pitch.min(), pitch.max()) == pytest.approx((24, 79), abs=0.5)  # docs/control.md
     assert corr >= 0.85
     assert 0.75 <= ratio <= 1.25
 
 
 def test_without_the_command_filter_the_rate_leads_the_command():
     """The P law through G(s) alone drives ω towards ω*/Ĝ, 46° ahead of a 3 Hz command
-    (docs/control.md): r stays below cos 46° = 0.69; measured 0.49."""
+    (docs/control.md): r stays below cos 46° = 0.69; measured 0.68."""
     f0, r = preset_run("pitch_rate_sine_paper", "controller.angular_rate.command_filter=none")
     corr, ratio = pitch_rate_tracking(f0, r)
     print(f"pitch_rate_sine_paper, no set-point filter: r = {corr:.4f}, amplitude ratio "
           f"{ratio:.4f}")
     assert corr < math.cos(math.radians(46))
-    assert corr == pytest.approx(0.49, abs=0.005)
+    assert corr == pytest.approx(0.68, abs=0.005)
