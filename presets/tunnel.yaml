@@ -5,13 +5,15 @@
 # --set dotted.path=value; fields left out keep their defaults.
 name: tunnel
 description: >
-  Visually guided flight up a 50 mm wide tunnel with checkered walls and a blue overhead
-  stripe (paper Fig. 13): the wide-field neuron steers through the yaw-rate set-point
-  (Eqs. 37–38), the stripe detector gives σ; lateral velocity through banking keeps the
-  turns coordinated. Forward speed, altitude and rates from ideal sensors. The halteres
+  Visually guided flight for 6 s up a 50 mm wide, 1.5 m long tunnel with checkered walls
+  and a blue overhead stripe (paper Fig. 13): the wide-field neuron steers through the
+  yaw-rate set-point (Eqs. 37–38), the stripe detector gives σ; the lateral velocity is
+  held at zero by banking about the horizontal axis, which does not turn the heading, so
+  the heading is the tunnel law's alone and the fly centres (docs/control.md). Forward
+  speed, altitude and rates from ideal sensors. The halteres
   are off: this preset's rates are ideal, and the haltere block (10 kHz) would cost a
   quarter of the run time (real-time factor 1.04 with it, 1.41 without).
-duration: 1.5
+duration: 6.0
 # The state at t = 0: position (m), velocity (m/s), angles in degrees.
 initial:
   position:
@@ -24,6 +26,7 @@ initial:
   - 0.0
   body_angle_deg: 42.0
   heading_deg: 0.0
+  start: trimmed
 sensors:
   vision: true
   halteres: false
@@ -31,23 +34,26 @@ scene:
   factory: tunnel
   options:
     width: 0.05
-    length: 1.0
+    length: 1.5
     height: 0.05
     wall_checker: 0.01
 # Closed-loop control (flycore.control); set-points and gains have ranges (docs).
 controller:
-  # Where the estimates come from: halteres or ideal (true state low-passed) rates.
+  # Where the estimates come from: halteres, ideal (true state low-passed) rates, or
+  # wingbeat (the net rotation over the last wingbeat); translational estimates averaged
+  # over one wingbeat. The gains below are presets/hover.yaml's (docs/control.md).
   sensing:
-    rates: ideal
+    rates: wingbeat
     time_constant: 0.005
+    translation_window: 0.005
   # Eqs. 29-31: rate errors (rad/s) to the pitch, yaw, roll modes (rad per rad/s).
   angular_rate:
-    gain_pitch: 0.008
-    gain_yaw: -0.008
-    gain_roll: -0.016
-    integral_pitch: 0.6
-    integral_yaw: -0.4
-    integral_roll: -0.8
+    gain_pitch: 0.0054
+    gain_yaw: -0.02089
+    gain_roll: -0.004533
+    integral_pitch: 0.3801
+    integral_yaw: -0.1113
+    integral_roll: -0.3451
     mixing:
     - - 0.48864
       - -0.41596
@@ -56,17 +62,18 @@ controller:
   # Eq. 32: forward-velocity error (m/s) to the pitch-rate set-point.
   forward_velocity:
     enabled: true
-    gain_p: -8.0
-    gain_d: -0.75
-    gain_i: -2.0
+    gain_p: -16.13
+    gain_d: -0.8709
+    gain_i: -0.7077
     setpoint: 0.2
-  # Eq. 32 for the sideways velocity (m/s), here through banking (axis: roll).
+  # Eq. 32 for the sideways velocity (m/s), here through banking about the horizontal
+  # forward axis (axis: bank), so a lateral correction does not turn the heading.
   lateral_velocity:
     enabled: true
-    axis: roll
-    gain_p: -4.0
-    gain_d: -2.0
-    gain_i: -0.5
+    axis: bank
+    gain_p: -16.47
+    gain_d: -2.506
+    gain_i: -0.8629
     setpoint: 0.0
   # Eqs. 35-36: altitude error (m) to wingbeat frequency (Hz) and amplitude (rad).
   altitude:

@@ -27,6 +27,7 @@ initial:
   - 0.0
   body_angle_deg: 42.0
   heading_deg: 0.0
+  start: trimmed
 sensors:
   vision: true
   halteres: false
@@ -39,20 +40,23 @@ scene:
     wall_checker: 0.05
 # Closed-loop control (flycore.control); set-points and gains have ranges (docs).
 controller:
-  # Where the estimates come from: halteres or ideal (true state low-passed) rates.
+  # Where the estimates come from: halteres, ideal (true state low-passed) rates, or
+  # wingbeat (the net rotation over the last wingbeat); translational estimates averaged
+  # over one wingbeat. Rate and velocity gains are presets/hover.yaml's.
   sensing:
-    rates: ideal
+    rates: wingbeat
+    translation_window: 0.005
     velocity: visual
     forward_flow_gain: 0.1533
     time_constant: 0.005
   # Eqs. 29-31: rate errors (rad/s) to the pitch, yaw, roll modes (rad per rad/s).
   angular_rate:
-    gain_pitch: 0.008
-    gain_yaw: -0.008
-    gain_roll: -0.016
-    integral_pitch: 0.6
-    integral_yaw: -0.4
-    integral_roll: -0.8
+    gain_pitch: 0.0054
+    gain_yaw: -0.02089
+    gain_roll: -0.004533
+    integral_pitch: 0.3801
+    integral_yaw: -0.1113
+    integral_roll: -0.3451
     mixing:
     - - 0.48864
       - -0.41596
@@ -61,17 +65,18 @@ controller:
   # Eq. 32: forward-velocity error (m/s) to the pitch-rate set-point.
   forward_velocity:
     enabled: true
-    gain_p: -8.0
+    gain_p: -16.13
     gain_d: 0.0
-    gain_i: -2.0
+    gain_i: -0.7077
     setpoint: 0.2
-  # Eq. 32 for the sideways velocity (m/s), here through banking (axis: roll).
+  # Eq. 32 for the sideways velocity (m/s), here through banking about the horizontal
+  # forward axis (axis: bank), so a lateral correction does not turn the heading.
   lateral_velocity:
     enabled: true
-    axis: roll
-    gain_p: -4.0
-    gain_d: -2.0
-    gain_i: -0.5
+    axis: bank
+    gain_p: -16.47
+    gain_d: -2.506
+    gain_i: -0.8629
     setpoint: 0.0
   # Eqs. 35-36: altitude error (m) to wingbeat frequency (Hz) and amplitude (rad).
   altitude:

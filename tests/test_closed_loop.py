@@ -135,18 +135,20 @@ def test_snapshot_restore_repeats_the_run_bit_for_bit(preset):
     np.testing.assert_array_equal(sim.recorder.array(), first)
 
 
-def test_tunnel_flight_holds_its_altitude_and_stays_off_the_walls_over_4_s():
-    """Issue 10's tunnel targets after 2 s: altitude within 1 mm of its set-point (met,
-    with the altitude law's integral term), |y| ≤ 5 mm (not met: docs/control.md states
-    the figure). 4 s: at 0.2 m/s the fly leaves the 1 m tunnel after ≈ 5 s."""
-    _, r = run("tunnel", duration=4.0)
+def test_tunnel_flight_centres_and_holds_its_altitude_over_6_s():
+    """Issue 10's tunnel targets over a 6 s run, after 2 s: |y| ≤ 5 mm from the mid-line
+    and the altitude within 1 mm of its set-point, steering on the visual estimates
+    (Eqs. 37–38). Real flies and bees balance the image motion on the two eyes and fly
+    near the mid-line (Srinivasan et al. 1996, J. Exp. Biol. 199:237)."""
+    scenario = load("tunnel")
+    _, r = run("tunnel")  # the preset's 6 s, shared with test_documented_figures
     late = r["t"] > 2.0
     error = r["z"][late] - r["setpoint_altitude"][late]
     y_max = np.abs(r["y"][late]).max()
-    print(f"after 2 s: altitude error {error.mean() * 1e3:+.3f} mm (max |.| "
-          f"{np.abs(error).max() * 1e3:.3f} mm), max |y| {y_max * 1e3:.2f} mm; "
-          f"x {r['x'][-1]:.3f} m at {r['t'][-1]:.1f} s")
-    assert r["t"][-1] == pytest.approx(4.0) and r["x"][-1] < 1.0  # still in the tunnel
+    print(f"after 2 s: max |y| {y_max * 1e3:.2f} mm, altitude error max |.| "
+          f"{np.abs(error).max() * 1e3:.3f} mm; x {r['x'][-1]:.3f} m at {r['t'][-1]:.1f} s")
+    assert scenario.controller.tunnel.enabled and scenario.controller.tunnel.position_gain
+    assert r["t"][-1] == pytest.approx(6.0)
+    assert r["x"][-1] < scenario.scene.options["length"]  # still in the tunnel
+    assert y_max <= 5e-3
     assert np.abs(error).max() <= 1e-3
-    assert np.abs(error).max() * 1e3 == pytest.approx(0.13, abs=0.005)  # docs/control.md
-    assert y_max * 1e3 == pytest.approx(11.3, abs=0.05)  # docs/control.md

@@ -181,12 +181,19 @@ def tunnel_figures(r):
 def test_tunnel_flight_figures():  # Fig. 13
     _, r = preset_run("tunnel")
     travelled, y_max, r_sigma, r_p = tunnel_figures(r)
-    print(f"{travelled:.4f} m, max |y| {y_max * 1e3:.2f} mm, r(σ) {r_sigma:.4f}, "
-          f"r(p) {r_p:.4f}")
-    assert travelled == pytest.approx(**stated(0.29, 2))
-    assert y_max * 1e3 == pytest.approx(**stated(12.6, 1))
-    assert r_sigma == pytest.approx(**stated(0.936, 3))
-    assert r_p == pytest.approx(**stated(0.939, 3))
+    late = r["t"] > 2.0
+    y_late = np.abs(r["y"][late]).max()
+    z_late = np.abs(r["z"][late] - r["setpoint_altitude"][late]).max()
+    print(f"{travelled:.4f} m in {r['t'][-1]:.1f} s, max |y| {y_max * 1e3:.2f} mm, "
+          f"r(σ) {r_sigma:.4f}, r(p) {r_p:.4f}; after 2 s: max |y| {y_late * 1e3:.3f} mm, "
+          f"altitude error ≤ {z_late * 1e3:.3f} mm")
+    assert r["t"][-1] == pytest.approx(6.0)
+    assert travelled == pytest.approx(**stated(1.20, 2))
+    assert y_max * 1e3 == pytest.approx(**stated(12.7, 1))
+    assert r_sigma == pytest.approx(**stated(0.96, 2))
+    assert r_p == pytest.approx(**stated(0.95, 2))
+    assert y_late * 1e3 == pytest.approx(**stated(2.95, 2))
+    assert z_late * 1e3 == pytest.approx(**stated(0.05, 2))
 
 
 def test_tunnel_on_the_visual_speed_estimate_figures():
@@ -197,11 +204,11 @@ def test_tunnel_on_the_visual_speed_estimate_figures():
     print(f"{travelled:.4f} m in {r['t'][-1]:.1f} s, max |y| {y_max * 1e3:.2f} mm; last 0.5 s "
           f"{r['vx'][late].mean():.4f} m/s, estimate {est.mean():.4f} ± {est.std():.4f}")
     assert r["t"][-1] == pytest.approx(1.5)
-    assert travelled == pytest.approx(**stated(0.28, 2))
-    assert y_max * 1e3 == pytest.approx(**stated(12.1, 1))
-    assert r["vx"][late].mean() == pytest.approx(**stated(0.188, 3))
-    assert est.mean() == pytest.approx(**stated(0.195, 3))
-    assert est.std() == pytest.approx(**stated(0.031, 3))
+    assert travelled == pytest.approx(**stated(0.355, 3))
+    assert y_max * 1e3 == pytest.approx(**stated(12.4, 1))
+    assert r["vx"][late].mean() == pytest.approx(**stated(0.215, 3))
+    assert est.mean() == pytest.approx(**stated(0.198, 3))
+    assert est.std() == pytest.approx(**stated(0.039, 3))
 
 
 def yaw_torque_per_yaw_mode(delta: float) -> float:
