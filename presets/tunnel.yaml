@@ -10,9 +10,8 @@ description: >
   yaw-rate set-point (Eqs. 37–38), the stripe detector gives σ; the lateral velocity is
   held at zero by banking about the horizontal axis, which does not turn the heading, so
   the heading is the tunnel law's alone and the fly centres (docs/control.md). Forward
-  speed, altitude and rates from ideal sensors. The halteres
-  are off: this preset's rates are ideal, and the haltere block (10 kHz) would cost a
-  quarter of the run time (real-time factor 1.04 with it, 1.41 without).
+  speed, altitude and rates from ideal sensors. The halteres are off: this preset's
+  rates are ideal, and the haltere block (10 kHz) would cost run time for nothing used.
 duration: 6.0
 # The state at t = 0: position (m), velocity (m/s), angles in degrees.
 initial:
