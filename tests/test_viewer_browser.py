@@ -270,17 +270,21 @@ def test_exported_viser_file_plays_in_the_static_client(server, browser, page, t
     _wait(playing, 120, "the static client playing the file")
 
     def still_at(t: float) -> np.ndarray:
-        """Seek the player to t s (which pauses it) and wait for a steady picture."""
-        clock.fill(f"{t}")
-        clock.press("Enter")
-        _wait(lambda: abs(float(clock.input_value()) - t) < 1e-3, 60, f"the player at {t} s")
-        prev = None
-        for _ in range(30):
-            time.sleep(1.0)
-            cur = _shot(pg)[:-50]  # without the player's bar (its time box changes)
-            if prev is not None and (np.abs(cur - prev).sum(axis=2) > 30).mean() < 1e-4:
-                return cur
-            prev = cur
+        """Seek the player to t s (which pauses it) and wait for a steady picture; seek
+        again if it does not settle (under load a seek can land while the player still
+        runs, seen once in CI)."""
+        for _ in range(3):
+            clock.fill(f"{t}")
+            clock.press("Enter")
+            _wait(lambda: abs(float(clock.input_value()) - t) < 1e-3, 60,
+                  f"the player at {t} s")
+            prev = None
+            for _ in range(20):
+                time.sleep(1.0)
+                cur = _shot(pg)[:-50]  # without the player's bar (its time box changes)
+                if prev is not None and (np.abs(cur - prev).sum(axis=2) > 30).mean() < 1e-4:
+                    return cur
+                prev = cur
         raise AssertionError("the static client's picture never settled")
 
     # 0.04 s of flight at 0.02× plays in 2 s; a 200 Hz wingbeat beats 4 times a second of
