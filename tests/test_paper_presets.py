@@ -33,23 +33,25 @@ def test_hover_paper_holds_position_within_10_mm_for_2_s():
     assert dev.max() <= 10e-3
 
 
+def _settled(name: str, signal: str, after: float) -> np.ndarray:
+    """The wingbeat-averaged `signal` of preset `name` from `after` s to the end."""
+    f0, r = preset_run(name)
+    t, v = r["t"], wingbeat_average(r["t"], r[signal], f0)
+    return v[(t > after) & (t < t[-1] - 0.01)]
+
+
 def test_vertical_velocity_step_paper_settles_within_10_percent():  # Fig. 12
-    f0, r = preset_run("vertical_velocity_step_paper")
-    t, vz = r["t"], wingbeat_average(r["t"], r["vz"], f0)
-    settled = (t > 0.8) & (t < t[-1] - 0.01)
-    print(f"vertical_velocity_step_paper: {vz[settled].mean():.4f} ± {vz[settled].std():.4f} m/s "
-          f"(set-point 0.1)")
-    assert vz[settled].mean() == pytest.approx(0.1, rel=0.1)
-    assert np.all(np.abs(vz[settled] - 0.1) < 0.01)
+    vz = _settled("vertical_velocity_step_paper", "vz", 0.8)
+    print(f"vertical_velocity_step_paper: {vz.mean():.4f} ± {vz.std():.4f} m/s (set-point 0.1)")
+    assert vz.mean() == pytest.approx(0.1, rel=0.1)
+    assert np.all(np.abs(vz - 0.1) < 0.01)
 
 
 def test_forward_step_paper_settles_within_10_percent():  # Fig. 11
-    f0, r = preset_run("forward_step_paper")
-    t, vx = r["t"], wingbeat_average(r["t"], r["vx"], f0)
-    settled = (t > 1.0) & (t < t[-1] - 0.01)
-    print(f"forward_step_paper: {vx[settled].mean():.4f} m/s, {vx[settled].min():.4f}–"
-          f"{vx[settled].max():.4f} after 1 s (set-point 0.3)")
-    assert np.all(np.abs(vx[settled] - 0.3) <= 0.03)
+    vx = _settled("forward_step_paper", "vx", 1.0)
+    print(f"forward_step_paper: {vx.mean():.4f} m/s, {vx.min():.4f}–{vx.max():.4f} after 1 s "
+          f"(set-point 0.3)")
+    assert np.all(np.abs(vx - 0.3) <= 0.03)
 
 
 # A small yaw kick in hover, 2e-11 N·m for 5 ms (≈ 0.07 rad/s of yaw rate), seeds the
