@@ -398,7 +398,7 @@ class FlightController:
         self.history: list[list[float]] = []  # last translational estimates (window)
         self.rate_history: list[list[float]] = []  # last rate estimates (rate_window)
         self.reference = SetpointFilter()  # angular_rate.command_filter
-        self.sideslip = SetpointFilter()  # sensing.sideslip_correction's G(s)/G(0)
+        self.sideslip = SetpointFilter()  # G(s)/G(0) on the sideslip (sensing.sideslip_roll, _yaw)
         self.signals: dict[str, float] = {}
 
     def rebind(self) -> None:
