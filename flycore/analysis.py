@@ -280,6 +280,8 @@ def linearize(scenario: Scenario, trim: bool = True, forward_speed: float = 0.0
         a_mat[[3, 4, 5, 0, 1, 2], 6 + i] = att_cols[i]
     for k in range(5):
         b_mat[[3, 4, 5, 0, 1, 2], k] = b_cols[k]
+    a_mat[:6] = turn_invariant(a_mat[:6], math.radians(scenario.initial.body_angle_deg),
+                               forward_speed)
     lp = LinearPlant(a_mat, b_mat, u0, residual,
                      float(probe.model.total_mass), mm,
                      math.radians(scenario.initial.body_angle_deg), probe.f0,
@@ -290,6 +292,22 @@ def linearize(scenario: Scenario, trim: bool = True, forward_speed: float = 0.0
         for k, mode in enumerate(MODE_NAMES):
             lp.derivatives[(f"d{row}/dt", mode)] = float(b_mat[i, k])
     return lp
+
+
+def turn_invariant(m: np.ndarray, body_angle: float, forward_speed: float) -> np.ndarray:
+    """``m`` (rows: accelerations or estimate errors; columns STATE_NAMES[:9] first) made
+    exactly invariant under a turn about the vertical, as the still-air plant is: a turn
+    by δ at a fixed world velocity is, in the turned heading, a sideslip of −Uδ, so the
+    attitude columns times the turn's attitude h must equal −U times the v_y column.
+    The finite differences break this by a few per cent (∂a_y/∂roll and ∂a_y/∂yaw
+    differ by 0.17 m/s² per rad hovering), which gives the model a slow heading mode of
+    its own (+0.001 to +0.01 /s with a banking lateral loop); the smallest change of the
+    attitude columns that restores it is taken."""
+    h = NAMED @ (rotation_from_euler(0.0, body_angle, 0.0).T @ np.array([0.0, 0.0, 1.0]))
+    m = np.array(m, dtype=float)
+    residual = m[:, ATT] @ h + forward_speed * m[:, 1]
+    m[:, ATT] -= np.outer(residual, h) / (h @ h)
+    return m
 
 
 # --------------------------------------------------------------- the closed loop
@@ -370,10 +388,11 @@ class _Loop:
         self.i_rwin = len(names)
         if self.rate_window > 0:
             names += ["roll_rate_win", "pitch_rate_win", "yaw_rate_win"]
-        # sensing.sideslip_*: the lateral-velocity estimate through G(s)/G(0).
+        # sensing.sideslip_*: the lateral-velocity estimate through the rate estimates'
+        # response filter.
         self.slip = (cfg.sensing.sideslip_roll, cfg.sensing.sideslip_yaw)
         self.i_slip = len(names)
-        self.slip_filter = _filter_ss(*response_filter(True))
+        self.slip_filter = _filter_ss(*hal.response_tf())
         if any(self.slip):
             names += [f"slip_filter{k}" for k in range(self.slip_filter[0].shape[0])]
         self.slip_in = 0.0  # its input at the last commands() call
@@ -393,6 +412,8 @@ class _Loop:
         self.n = len(names)
         self.rate_bias = np.zeros(3)  # constant error of the (roll, pitch, yaw) estimates
         self.rate_setpoint = np.zeros(3)  # scheduled (roll, pitch, yaw) rate set-points
+        # the same through angular_rate.command_filter: into the derivative term too
+        self.filtered_setpoint = np.zeros(3)
         self.speed, self.heading = lp.forward_speed, lp.heading_row()
 
     def rates_filtered(self, x: np.ndarray) -> np.ndarray:
@@ -443,10 +464,10 @@ class _Loop:
             est_rates = est_rates - np.array([self.slip[0], 0.0, self.slip[1]]) * v_slip
         lead = np.zeros(3)  # −dω̂/dt through the low-pass (roll, pitch, yaw)
         if self.lead.any():
-            self.lead_in = est_rates
-            lead = -(est_rates - x[self.i_lead: self.i_lead + 3]) / self.tau_d
+            self.lead_in = est_rates - self.filtered_setpoint
+            lead = -(self.lead_in - x[self.i_lead: self.i_lead + 3]) / self.tau_d
         integ = x[self.i_int: self.i_int + 7]
-        sp = dict(zip(RATE_AXES, self.rate_setpoint, strict=True))
+        sp = dict(zip(RATE_AXES, self.rate_setpoint + self.filtered_setpoint, strict=True))
         rates_int = np.zeros(7)
         for k, (block, default, comp) in enumerate(
                 ((c.forward_velocity, "pitch", 0), (c.lateral_velocity, "yaw", 1))):
@@ -455,7 +476,7 @@ class _Loop:
                 out = (block.gain_p * e + block.gain_d * (-v_dot[comp])
                        + block.gain_i * integ[3 + k])
                 for axis, weight in block.rate_axes(default).items():
-                    sp[axis] = weight * out
+                    sp[axis] += weight * out  # adds to the scheduled set-point
                 rates_int[3 + k] = e
         r = c.angular_rate
         modes = np.zeros(5)
@@ -463,6 +484,8 @@ class _Loop:
             e = np.array([sp["pitch"] - est_rates[1], sp["yaw"] - est_rates[2],
                           sp["roll"] - est_rates[0]])
             rates_int[0:3] = e
+            if r.pitch_integral == "attitude":  # ∫ω* − θ: the true rate, not the estimate
+                rates_int[0] = sp["pitch"] - x[4]
             modes[0] = (r.gain_pitch * e[0] + r.integral_pitch * integ[0]
                         + r.derivative_pitch * lead[1])
             yaw = r.gain_yaw * e[1] + r.integral_yaw * integ[1] + r.derivative_yaw * lead[2]
@@ -600,16 +623,15 @@ def rate_tracking(lp: LinearPlant, scenario: Scenario, frequency: float,
     """Closed-loop response T(jω) of the body rate to a sinusoidal scheduled rate
     set-point (``controller.angular_rate.setpoint_<axis>_rate``) at ``frequency`` (Hz):
     amplitude ratio |T| and phase (T > 0 in phase), including the set-point filter
-    (``angular_rate.command_filter``), which is outside the loop. 0 where a velocity
-    loop (or the tunnel law) replaces that set-point."""
+    (``angular_rate.command_filter``), which is outside the loop; a velocity loop on
+    the same axis is closed around it (its output adds to the set-point). 0 where the
+    tunnel law replaces the yaw set-point."""
     from flycore.halteres import response_filter
 
     if axis not in RATE_AXES:
         raise ValueError(f"axis must be one of {RATE_AXES}, not {axis!r}")
     cfg = scenario.controller
-    driven = {block.axis or default for block, default in
-              ((cfg.forward_velocity, "pitch"), (cfg.lateral_velocity, "yaw")) if block.enabled}
-    if axis in driven or (axis == "yaw" and cfg.tunnel.enabled):
+    if axis == "yaw" and cfg.tunnel.enabled:
         return 0j  # the scheduled set-point is replaced, flycore.control
     loop = _Loop(lp, scenario)
     eye = np.eye(loop.n)
@@ -618,7 +640,7 @@ def rate_tracking(lp: LinearPlant, scenario: Scenario, frequency: float,
     # The set-point enters the rate error; the derivative (flycore.control) acts on the
     # estimate, and on the set-point too where the command filter smooths it.
     if cfg.angular_rate.command_filter == "paper":
-        loop.rate_bias[k] = -1.0  # as an estimate error of −δ: into both
+        loop.filtered_setpoint[k] = 1.0
     else:
         loop.rate_setpoint[k] = 1.0
     b = loop.derivative(np.zeros(loop.n))[0]
@@ -777,7 +799,7 @@ def haltere_feedthrough(scenario: Scenario, lp: LinearPlant, beats: int = 6) -> 
     scale = np.abs(x).max(axis=0)  # columns of similar size for the least squares
     x = np.column_stack([x / scale, np.ones(len(x))])
     coef, *_ = np.linalg.lstsq(x, np.vstack(targets), rcond=None)
-    return (coef[:14] / scale[:, None]).T
+    return turn_invariant((coef[:14] / scale[:, None]).T, lp.body_angle, lp.forward_speed)
 
 
 def open_loop_pitch_rate(scenario: Scenario, trim: np.ndarray, duration: float = 0.2
@@ -917,7 +939,7 @@ def choose_gains(lp: LinearPlant | Sequence[LinearPlant], scenario: Scenario,
                  keys: list[str], target: float = 0.5, starts: int = 6, seed: int = 0,
                  bias: tuple[float, float, float] | None = None, drift_limit: float = 5e-3,
                  bounds: dict[str, tuple[float, float]] | None = None,
-                 settle: dict[str, float] | None = None
+                 settle: dict[str, float] | None = None, polish: int = 0
                  ) -> tuple[dict[str, float], float]:
     """Gains (``block.name`` keys of the controller) that maximise the closed-loop
     damping margin (:func:`damping_cost`), each keeping the sign it has in ``scenario``.
@@ -930,7 +952,9 @@ def choose_gains(lp: LinearPlant | Sequence[LinearPlant], scenario: Scenario,
     out the wingbeat, and a rate law with almost no proportional term, which it may
     accept, lets the nonlinear fly tumble. ``settle`` maps a velocity (``vx``, ``vy``,
     ``vz``) to the longest :func:`settling_time` (s) of its set-point step on each plant:
-    damping alone is maximised by slow loops.
+    damping alone is maximised by slow loops. ``polish``: up to that many further
+    Nelder–Mead runs from the best point, while they improve it (in a dozen dimensions
+    the simplex collapses and stops early).
     """
     from scipy.optimize import minimize
 
@@ -972,6 +996,12 @@ def choose_gains(lp: LinearPlant | Sequence[LinearPlant], scenario: Scenario,
                        options={"maxiter": 400 * y0.size, "xatol": 1e-4, "fatol": 1e-7})
         if best is None or res.fun < best.fun:
             best = res
+    for _ in range(polish):
+        res = minimize(cost, best.x, method="Nelder-Mead",
+                       options={"maxiter": 400 * y0.size, "xatol": 1e-4, "fatol": 1e-7})
+        if res.fun >= best.fun - 1e-6:
+            break
+        best = res
     apply(best.x)
     gains = {k: float(getattr(getattr(scenario.controller, k.split(".")[0]), k.split(".")[1]))
              for k in keys}

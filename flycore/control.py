@@ -93,6 +93,13 @@ class AngularRateConfig(_Config):
     derivative_roll: Gain = _gain(0.0, "G_d (rad per rad/s²)", 1.0)
     derivative_time_constant: float = Field(0.002, gt=0, le=1.0, allow_inf_nan=False,
                                             description="τ_d of the derivative's low-pass (s)")
+    # Beyond the paper (docs/control.md): where the pitch integral's state comes from.
+    # `rate`: ∫(ω* − ω̂) dt, which a biased estimate ramps (the haltere estimator
+    # rectifies the wingbeat's ripple into ≈ −0.7 rad/s of pitch rate). `attitude`: the
+    # same attitude error taken from the sensed body pitch, ∫ω* dt − (θ̂ − θ̂₀), as the
+    # fly's visual horizon and ocelli give it (ideal here): no bias to ramp.
+    pitch_integral: Literal["rate", "attitude"] = Field(
+        "rate", description="state of integral_pitch: integrated rate error or attitude")
 
 
 class VelocityConfig(_Config):
@@ -104,9 +111,9 @@ class VelocityConfig(_Config):
     """
 
     enabled: bool = False
-    gain_p: Gain = _gain(0.0, "G_{f,0} (rad/s per m/s)", 1e3)
+    gain_p: Gain = _gain(0.0, "G_{f,0} (rad/s per m/s)", 1e4)
     gain_d: Gain = _gain(0.0, "G_{f,1} (rad per m/s)", 1e2)
-    gain_i: Gain = _gain(0.0, "(rad/s per m)", 1e4)
+    gain_i: Gain = _gain(0.0, "(rad/s per m)", 1e5)
     setpoint: VelocitySetPoint = 0.0
     # The rate set-point it drives. The paper steers lateral velocity through yaw; in
     # forward flight a yaw turns the heading but not the velocity, and banking is what
@@ -118,6 +125,12 @@ class VelocityConfig(_Config):
         None, description="rate set-point driven (default: pitch forward, yaw lateral)")
     body_angle_deg: float = Field(45.0, ge=0.0, le=90.0, allow_inf_nan=False,
                                   description="β of axis: bank (degrees)")
+    # Beyond the paper: a clamp on the rate set-point (None: the paper's unbounded law).
+    # A stiff law turns a large velocity step into a body rate the averaged plant no
+    # longer describes (0.3 m/s × 124 rad/s per m/s tumbled the fly); flies' voluntary
+    # body rates are bounded too. The integral stops while it would push further.
+    rate_limit: float | None = Field(None, gt=0.0, le=1e3, allow_inf_nan=False,
+                                     description="|rate set-point| clamp (rad/s)")
 
     def rate_axes(self, default: str) -> dict[str, float]:
         """The body-rate set-points one unit of this loop's output drives."""
@@ -272,9 +285,15 @@ class VelocityControl:
         c = self.config
         target = evaluate(c.setpoint, t)
         error = target - est[self.estimate]
-        self.integral += error * dt
         d = self.derivative(est[self.estimate], dt)
-        rate = c.gain_p * error + c.gain_d * d + c.gain_i * self.integral
+        trial = self.integral + error * dt
+        rate = c.gain_p * error + c.gain_d * d + c.gain_i * trial
+        if c.rate_limit is not None and abs(rate) > c.rate_limit:
+            if c.gain_i * error * rate > 0.0:  # conditional integration (anti-windup)
+                trial = self.integral
+                rate = c.gain_p * error + c.gain_d * d + c.gain_i * trial
+            rate = max(-c.rate_limit, min(c.rate_limit, rate))
+        self.integral = trial
         return rate, target
 
 
@@ -351,10 +370,12 @@ class TunnelControl:
 
 
 class SetpointFilter:
-    """G(s)/G(0) of Eq. 27 on three set-points (pitch, yaw, roll; rad/s), discretised
-    by scipy (zero-order hold) at the control interval, state carried between calls."""
+    """G(s)/G(0) of Eq. 27 (or the transfer function ``tf`` = (num, den)) on three
+    signals (pitch, yaw, roll; rad/s), discretised by scipy (zero-order hold) at the
+    control interval, state carried between calls."""
 
-    def __init__(self) -> None:
+    def __init__(self, tf: tuple | None = None) -> None:
+        self.tf = tf
         self.dt = 0.0
         self.x = np.zeros((0, 3))
 
@@ -365,7 +386,7 @@ class SetpointFilter:
 
             from flycore.halteres import response_filter
 
-            a, b, c, d = signal.tf2ss(*response_filter(True))
+            a, b, c, d = signal.tf2ss(*(self.tf or response_filter(True)))
             ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, d), dt, method="zoh")
             self.ad, self.bd, self.cd, self.dd = ad, bd[:, 0], cd[0], float(dd[0, 0])
             if self.x.shape[0] != ad.shape[0]:
@@ -384,9 +405,12 @@ class FlightController:
     ----------
     config : ControllerConfig (held by reference: changing it changes the controller)
     limits : kinematics limits in SI units (Plant.limits), for the throttle clamps
+    rate_response : (num, den) of the filter the haltere rate estimates pass
+        (HaltereParams.response_tf; default G(s)/G(0)), which the sideslip correction
+        passes too
     """
 
-    def __init__(self, config: ControllerConfig, limits: dict):
+    def __init__(self, config: ControllerConfig, limits: dict, rate_response: tuple | None = None):
         self.config = config
         self.forward = VelocityControl(config.forward_velocity, "forward_velocity")
         self.lateral = VelocityControl(config.lateral_velocity, "lateral_velocity")
@@ -395,10 +419,13 @@ class FlightController:
         self.tunnel = TunnelControl(config.tunnel)
         self.rate_integral = [0.0, 0.0, 0.0]  # ∫(ω* − ω) dt for pitch, yaw, roll (rad)
         self.rate_lowpass: list[float] | None = None  # ω̂ through 1/(τ_d s + 1) (rad/s)
+        self.pitch_command = 0.0  # ∫ω*_pitch dt (rad), angular_rate.pitch_integral
+        self.pitch_start: float | None = None  # the sensed body pitch at the first step
         self.history: list[list[float]] = []  # last translational estimates (window)
         self.rate_history: list[list[float]] = []  # last rate estimates (rate_window)
         self.reference = SetpointFilter()  # angular_rate.command_filter
-        self.sideslip = SetpointFilter()  # G(s)/G(0) on the sideslip (sensing.sideslip_roll, _yaw)
+        # the sideslip (sensing.sideslip_roll, _yaw) through the rate estimates' filter
+        self.sideslip = SetpointFilter(rate_response)
         self.signals: dict[str, float] = {}
 
     def rebind(self) -> None:
@@ -436,15 +463,14 @@ class FlightController:
         for block, default in ((self.forward, "pitch"), (self.lateral, "yaw")):
             if block.config.enabled:
                 rate_sp, target = block.step(t, est, dt)
+                # A velocity loop's output adds to the scheduled set-point of its axis
+                # (a saccade's, a pitch-rate sine's). It is not smooth, so the derivative
+                # term leaves it out (lead_ref keeps the filtered schedule alone).
                 for axis, weight in block.config.rate_axes(default).items():
-                    lead_ref[axis] = 0.0  # a velocity loop's output: not smooth
+                    sp[axis] += weight * rate_sp
+                    ref[axis] += weight * rate_sp
                     if axis == "yaw" and block.config.axis == "bank":
-                        # A bank's yaw part adds to the yaw set-point (a saccade's, say).
                         bank_yaw = weight * rate_sp
-                        sp[axis] += bank_yaw
-                        ref[axis] += bank_yaw
-                    else:
-                        sp[axis] = ref[axis] = weight * rate_sp
                 sig[f"setpoint_{block.estimate}"] = target
         sp_pitch, sp_yaw, sp_roll = sp["pitch"], sp["yaw"], sp["roll"]
         if c.tunnel.enabled:
@@ -458,6 +484,12 @@ class FlightController:
             integral = self.rate_integral
             for i, e in enumerate(errors):
                 integral[i] += e * dt
+            if rate.pitch_integral == "attitude":  # ∫ω* dt − (θ̂ − θ̂₀)
+                theta = est["pitch_attitude"]
+                if self.pitch_start is None:
+                    self.pitch_start = theta
+                self.pitch_command += ref["pitch"] * dt
+                integral[0] = self.pitch_command - (theta - self.pitch_start)
             d_pitch, d_yaw, d_roll = self._rate_derivative(
                 (est["pitch_rate"] - lead_ref["pitch"], est["yaw_rate"] - lead_ref["yaw"],
                  est["roll_rate"] - lead_ref["roll"]), dt)
@@ -525,6 +557,7 @@ class FlightController:
             "tunnel": (self.tunnel.yaw_rate, self.tunnel.position),
             "reference": self.reference.x.tolist(),
             "sideslip": self.sideslip.x.tolist(),
+            "pitch_attitude": (self.pitch_command, self.pitch_start),
         }
 
     def load_state_dict(self, s: dict) -> None:
@@ -543,3 +576,4 @@ class FlightController:
             self.reference.x = np.array(s["reference"], dtype=float)
         if "sideslip" in s:
             self.sideslip.x = np.array(s["sideslip"], dtype=float)
+        self.pitch_command, self.pitch_start = s.get("pitch_attitude", (0.0, None))

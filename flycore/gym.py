@@ -178,7 +178,8 @@ class FlyEnv(gymnasium.Env):
     def paper_policy(self):
         """The scenario's own controller (the paper's laws and the preset's gains) as a
         policy ``observation → action`` for the current episode (call after reset)."""
-        controller = FlightController(self.scenario.controller, self.sim.plant.limits)
+        controller = FlightController(self.scenario.controller, self.sim.plant.limits,
+                                      self.scenario.halteres.response_tf())
         dt = self.sim.control_period * self.sim.plant.dt
 
         def policy(observation: np.ndarray) -> np.ndarray:

@@ -133,6 +133,12 @@ class HaltereParams(BaseModel):
     ideal: bool = False
     ideal_filter: bool = False
 
+    def response_tf(self) -> tuple[np.ndarray, np.ndarray]:
+        """Numerator and denominator of the response filter the estimates pass."""
+        if self.response == "paper":
+            return response_filter(self.normalize_dc)
+        return np.array([1.0]), np.array([self.response_time_constant, 1.0])
+
     @model_validator(mode="after")
     def _check_window(self) -> HaltereParams:
         stride = self.window * self.rate / self.n_lags
@@ -407,10 +413,7 @@ class Halteres:
         self._len = p.n_lags * self._s + 1  # ring length: newest .. N·stride samples back
         # ZOH is exact for the staircase the block feeds the filter (one estimate per sample)
         # and keeps G(0); at 10 kHz vs |s| ≈ 12 rad/s it is indistinguishable from Tustin.
-        if p.response == "paper":
-            a, b, c, d = signal.tf2ss(*response_filter(p.normalize_dc))
-        else:
-            a, b, c, d = signal.tf2ss([1.0], [p.response_time_constant, 1.0])
+        a, b, c, d = signal.tf2ss(*p.response_tf())
         ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, d), 1.0 / p.rate, method="zoh")
         self._Ad, self._Bd = np.ascontiguousarray(ad), np.ascontiguousarray(bd)
         self._Cd, self._Dd = np.ascontiguousarray(cd).ravel(), float(dd[0, 0])

@@ -148,7 +148,8 @@ class Simulation:
                                     "controller steers on the eye's wfi)",
                                     "controller.tunnel.enabled")
             if self.controller is None:
-                self.controller = FlightController(cfg, self.plant.limits)
+                self.controller = FlightController(cfg, self.plant.limits,
+                                                   scenario.halteres.response_tf())
             rate = cfg.rate if cfg is not None else 1000.0
             self.control_period = steps_for(1 / rate, dt, "controller.rate")
             self.tasks.append(Task("control", self.control_period, self._control))
@@ -248,12 +249,15 @@ class Simulation:
         smooth = self.plant.smoothed()
         rates = named_rates(smooth[0:3])
         vx, vy, vz = smooth[3:6]
-        yaw = self.plant.state()["yaw"]
+        state = self.plant.state()
+        yaw = state["yaw"]
         c, s = math.cos(yaw), math.sin(yaw)
         est = {
             "roll_rate": rates[0], "pitch_rate": rates[1], "yaw_rate": rates[2],
             "forward_velocity": c * vx + s * vy, "lateral_velocity": -s * vx + c * vy,
-            "vertical_velocity": vz, "altitude": smooth[8], **self.visual,
+            "vertical_velocity": vz, "altitude": smooth[8],
+            "pitch_attitude": state["pitch"],  # the visual horizon's, ideal (pitch_integral)
+            **self.visual,
         }
         sensing = self.scenario.controller.sensing if self.scenario.controller else None
         if sensing is not None and sensing.velocity == "visual":

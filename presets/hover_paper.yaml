@@ -38,25 +38,26 @@ controller:
     sideslip_roll: 10.4
     sideslip_yaw: -13.1
   angular_rate:
-    gain_pitch: 0.006
+    gain_pitch: 0.0137
     integral_pitch: 0.0   # Eq. 30: P, plus the lead below
     # Beyond the paper: a derivative (lead) term on the rate estimates, which
     # G(s) has lagged by ~80 deg at the pitch crossover (docs/control.md, Damping).
-    derivative_pitch: 5.5e-5
-    derivative_yaw: -1.0e-4
-    derivative_roll: -1.8e-4
-    gain_yaw: -0.0077
-    gain_roll: -0.0096
-    integral_yaw: -0.38
-    integral_roll: -0.80
+    derivative_pitch: 1.97e-4
+    derivative_yaw: -7.45e-4
+    derivative_roll: -1.13e-4
+    gain_yaw: -0.0131
+    gain_roll: -0.0121
+    integral_yaw: -0.0714
+    integral_roll: -0.461
     mixing: [[0.48864, -0.41596], [0.60073, 0.48864]]
   forward_velocity:
     enabled: true
-    gain_p: -21.0
-    gain_d: -0.28
-    gain_i: -380.0
+    gain_p: -124.0
+    gain_d: -1.00
+    gain_i: -1360.0
+    rate_limit: 6.0   # rad/s: a 0.3 m/s step would otherwise ask 37 rad/s (docs/control.md)
     setpoint: 0.0
-  lateral_velocity: {enabled: true, axis: roll, gain_p: -3.1, gain_d: -1.9, gain_i: -0.46,
+  lateral_velocity: {enabled: true, axis: bank, gain_p: -4.34, gain_d: -2.47, gain_i: -0.649,
                      setpoint: 0.0}
   altitude:
     enabled: true

@@ -38,22 +38,23 @@ controller:
     sideslip_roll: 10.4
     sideslip_yaw: -13.1
   angular_rate:
-    gain_pitch: 0.024
-    integral_pitch: 0.0   # Eq. 30: P, plus the lead below
+    gain_pitch: 0.009
+    integral_pitch: 0.125   # on the sensed attitude, not the biased rate (below)
     # Beyond the paper: a derivative (lead) term on the rate estimates, which
     # G(s) has lagged by ~80 deg at the pitch crossover (docs/control.md, Damping).
-    derivative_pitch: 2.0e-4
-    derivative_yaw: -1.0e-4
-    derivative_roll: -1.8e-4
-    gain_yaw: -0.0077
-    gain_roll: -0.0096
-    integral_yaw: -0.38
-    integral_roll: -0.80
+    derivative_pitch: 1.4e-4
+    derivative_yaw: -7.45e-4
+    derivative_roll: -1.13e-4
+    gain_yaw: -0.0131
+    gain_roll: -0.0121
+    integral_yaw: -0.0714
+    integral_roll: -0.461
     mixing: [[0.48864, -0.41596], [0.60073, 0.48864]]
+    pitch_integral: attitude   # ∫ω* dt − (θ̂ − θ̂₀): the visual horizon's (docs/control.md)
     setpoint_pitch_rate: {kind: sine, amplitude: 6.0, frequency: 3.0}
     command_filter: paper   # the command through G(s)/G(0), as the estimate
   forward_velocity: {enabled: false}
-  lateral_velocity: {enabled: true, axis: roll, gain_p: -3.1, gain_d: -1.9, gain_i: -0.46,
+  lateral_velocity: {enabled: true, axis: bank, gain_p: -4.34, gain_d: -2.47, gain_i: -0.649,
                      setpoint: 0.0}
   altitude:
     enabled: true

@@ -73,7 +73,10 @@ P_LAW = ["controller.angular_rate.derivative_pitch=0", "controller.angular_rate.
          "controller.angular_rate.gain_yaw=-0.008", "controller.angular_rate.gain_roll=-0.016",
          "controller.angular_rate.integral_yaw=-0.4", "controller.angular_rate.integral_roll=-0.8",
          "controller.lateral_velocity.gain_p=-4", "controller.lateral_velocity.gain_d=-2",
-         "controller.lateral_velocity.gain_i=-0.5"]
+         "controller.lateral_velocity.gain_i=-0.5", "controller.lateral_velocity.axis=roll",
+         "controller.angular_rate.integral_pitch=0",
+         "controller.angular_rate.pitch_integral=rate",
+         "controller.forward_velocity.rate_limit=null"]
 P_LAW_FORWARD = ["controller.angular_rate.gain_pitch=0.008",
                  "controller.forward_velocity.gain_p=-8", "controller.forward_velocity.gain_d=-0.2"]
 
@@ -121,8 +124,11 @@ def test_rate_tracking_through_g_tends_to_the_inverse_filter_and_the_set_point_f
         assert abs(t) == pytest.approx(ratio, abs=0.005)
         assert math.degrees(np.angle(t)) == pytest.approx(phase, abs=0.5)
     assert (zeta[0.016], zeta[0.024]) == pytest.approx((0.092, 0.080), abs=0.0005)
+    # A velocity loop's output adds to the scheduled set-point, so the loop is closed
+    # around the command: `hover_paper`'s stiff forward loop holds the body against it.
     forward = analysis.rate_tracking(hover_model, load("hover_paper"), 3.0)
-    assert forward == 0  # the forward-velocity loop sets the pitch-rate set-point
+    print(f"hover_paper (forward loop on): |T| {abs(forward):.4f}")
+    assert abs(forward) == pytest.approx(0.36, abs=0.005)  # docs/control.md
 
 
 def test_trim_about_forward_flight_predicts_the_steady_body_angle_of_the_forward_step():
@@ -217,7 +223,7 @@ def test_the_rectified_sideslip_predicts_the_forward_step_s_sideways_departure(
         forward_model_with_feedthrough):
     """The same about forward flight at 0.3 m/s: `forward_step_paper` without the
     correction, kicked at 1.0 s in steady flight, departs sideways (docs/control.md: this
-    was Fig. 11's failure on the paper chain); with it the model keeps one slow real mode."""
+    was Fig. 11's failure on the paper chain); with it the slowest real mode decays."""
     model = forward_model_with_feedthrough
     lam = _largest_real(model, p_law("forward_step_paper", *NO_SIDESLIP_CORRECTION))
     corrected = _largest_real(model, p_law("forward_step_paper"))
@@ -230,7 +236,8 @@ def test_the_rectified_sideslip_predicts_the_forward_step_s_sideways_departure(
           f"{corrected.real:+.3f} /s")
     assert lam.imag == 0 and abs(grown / lam.real - 1.0) <= 0.25
     assert (k[0], k[2]) == pytest.approx((12.9, -16.1), abs=0.05)
-    assert (lam.real, grown, corrected.real) == pytest.approx((7.0, 7.5, 0.3), abs=0.05)
+    assert (lam.real, grown) == pytest.approx((6.6, 7.5), abs=0.05)
+    assert corrected.real == pytest.approx(-0.07, abs=0.005)
 
 
 def _least_damped(model, name: str) -> complex:
@@ -254,22 +261,23 @@ def test_linear_figures_of_docs_control_md(hover_model, hover_model_with_feedthr
     assert (m.trim[0], m.trim[4]) == pytest.approx((-0.0017, 0.0123), abs=0.00005)
     assert (longitudinal[3].real, longitudinal[3].imag) == pytest.approx((13.5, 30.6), abs=0.05)
     assert (longitudinal[0].real, longitudinal[1].real) == pytest.approx((-37.6, -7.4), abs=0.05)
-    assert lateral[-1].real == pytest.approx(31.8, abs=0.05)  # the unstable real mode
-    assert abs(lateral[-2]) < 0.1  # near-neutral
-    assert (lateral[2].real, lateral[2].imag) == pytest.approx((-41.9, 10.6), abs=0.05)
+    assert lateral[-1].real == pytest.approx(32.0, abs=0.05)  # the unstable real mode
+    assert abs(lateral[-2]) < 1e-9  # neutral: the heading (turn_invariant)
+    assert (lateral[2].real, lateral[2].imag) == pytest.approx((-42.1, 10.2), abs=0.05)
     assert lateral[0].real == pytest.approx(-172, abs=0.5)
     row = {n: i for i, n in enumerate(analysis.STATE_NAMES)}
     tilt = (m.A[row["vx"], row["pitch"]], m.A[row["vy"], row["roll"]], m.A[row["vy"], row["yaw"]])
-    assert tilt == pytest.approx((-9.81, -6.81, 7.06), abs=0.005)
+    assert tilt == pytest.approx((-9.81, -6.94, 6.94), abs=0.005)
     stated = {  # preset: (ζ, decimals, eigenvalue, its decimals)
-        "hover": (0.531, 3, -271 + 432j, 0), "altitude_hold": (0.531, 3, -271 + 432j, 0),
-        "lateral_step": (0.531, 3, None, 0), "gust_rejection": (0.531, 3, None, 0),
-        "forward_step": (0.531, 3, None, 0), "pitch_rate_sine": (0.531, 3, None, 0),
-        "vertical_velocity_step": (0.531, 3, None, 0),
-        "hover_paper": (0.241, 3, -2.17 + 8.75j, 2),
-        "vertical_velocity_step_paper": (0.241, 3, None, 0),
+        "hover": (0.526, 3, -6.16 + 9.97j, 2), "altitude_hold": (0.526, 3, None, 0),
+        "lateral_step": (0.526, 3, None, 0), "gust_rejection": (0.526, 3, None, 0),
+        "forward_step": (0.526, 3, None, 0), "pitch_rate_sine": (0.526, 3, None, 0),
+        "vertical_velocity_step": (0.526, 3, None, 0),
+        "hover_paper": (0.538, 3, -171 + 267j, 0),
+        "vertical_velocity_step_paper": (0.538, 3, None, 0),
+        "forward_step_paper": (0.538, 3, None, 0),
         "hover_halteres": (0.547, 3, -136 + 208j, 0),
-        "pitch_rate_sine_paper": (0.241, 3, None, 0)}
+        "pitch_rate_sine_paper": (0.532, 3, -77 + 123j, 0)}
     for name, (zeta, dz, lam, dl) in stated.items():
         # The paper-chain presets as `flycore analyse` models them: with the Coriolis
         # estimators' rectified ripple (haltere_feedthrough).
@@ -280,19 +288,38 @@ def test_linear_figures_of_docs_control_md(hover_model, hover_model_with_feedthr
         if lam is not None:
             assert (got.real, got.imag) == pytest.approx((lam.real, lam.imag),
                                                          abs=0.5 * 10.0**-dl)
-    # hover_halteres with its estimators' feedthrough: a slowly growing lateral oscillation.
+    # hover_halteres with its estimators' feedthrough: a lightly damped lateral oscillation.
     got = _least_damped(hover_model_with_feedthrough, "hover_halteres")
-    assert got.real == pytest.approx(0.06, abs=0.005)
-    assert got.imag == pytest.approx(3.8, abs=0.05)
-    assert -got.real / abs(got) == pytest.approx(-0.016, abs=0.0005)
+    assert got.real == pytest.approx(-0.012, abs=0.0005)
+    assert got.imag == pytest.approx(3.7, abs=0.05)
+    assert -got.real / abs(got) == pytest.approx(0.003, abs=0.0005)
     corrected = analysis.closed_loop(hover_model_with_feedthrough, load("hover_halteres", [
         "controller.sensing.sideslip_roll=10.4", "controller.sensing.sideslip_yaw=-13.1"]))
-    assert corrected.damping().min() == pytest.approx(0.091, abs=0.0005)
+    assert corrected.damping().min() == pytest.approx(0.383, abs=0.0005)
     # The shared gains were chosen about hover and 0.3 m/s forward flight together.
     forward = analysis.linearize(load("forward_step"), forward_speed=0.3)
     got = _least_damped(forward, "forward_step")
     print(f"forward_step about 0.3 m/s: least damped {got:.2f}, ζ {-got.real / abs(got):.4f}")
     assert -got.real / abs(got) == pytest.approx(0.532, abs=0.0005)
+
+
+def test_a_turn_about_the_vertical_leaves_the_model_unchanged(hover_model):
+    """docs/control.md, "A turn about the vertical": a body pitched up by β sees the
+    vertical as sin β of its roll axis and cos β of its dorsal axis (hand value), and
+    turn_invariant changes only the attitude columns, along that turn, until a turn at a
+    fixed world velocity equals a sideslip of −U per rad."""
+    rng = np.random.default_rng(1)
+    m = rng.standard_normal((3, 14))
+    for beta, speed in ((math.radians(30), 0.3), (math.radians(45), 0.0)):
+        h = np.array([math.sin(beta), 0.0, math.cos(beta)])
+        out = analysis.turn_invariant(m, beta, speed)
+        change = out - m
+        assert np.abs(out[:, 6:9] @ h + speed * out[:, 1]).max() < 1e-12
+        assert np.abs(np.delete(change, [6, 7, 8], axis=1)).max() == 0.0
+        assert np.abs(np.cross(change[:, 6:9], h)).max() < 1e-12  # along h: the least change
+    # the hovering model: a turn neither accelerates nor torques the body
+    h = np.array([math.sqrt(0.5), 0.0, math.sqrt(0.5)])
+    assert np.abs(hover_model.A[:6, 6:9] @ h).max() < 1e-9
 
 
 def test_drift_of_a_pitch_rate_bias_with_and_without_the_forward_integral(hover_model):
@@ -331,7 +358,7 @@ def test_analyse_about_forward_flight_includes_the_estimators_feedthrough(
     assert asked["speed"] == 0.3
     assert "about forward flight at 0.3 m/s" in out
     assert "roll +12.9, yaw -16.1 rad/s per m/s of sideslip" in out
-    assert "minimum damping ratio ζ = -1.000" in out  # the slow real mode (+0.3 /s)
+    assert "minimum damping ratio ζ = 0.539" in out  # docs/control.md
     assert analysis.uses_coriolis_estimates(load("forward_step_paper"))
     assert not analysis.uses_coriolis_estimates(load("forward_step"))  # ideal rates
 
@@ -410,9 +437,10 @@ def test_the_rate_derivative_is_modelled_as_its_lead_filter(hover_model):
 
 
 def test_the_rate_lead_restores_phase_at_the_pitch_crossover(hover_model_with_feedthrough):
-    """docs/control.md, "Damping": with the derivative (lead) terms `hover_paper`'s pitch
-    loop crosses over at 70.3 rad/s with a 25.7° phase margin (the P law: 7.9°), the
-    bias drift stays 2.0 mm over 2 s, Fig. 10's linear tracking at 3 Hz is 1.09 ∠ +9.8°."""
+    """docs/control.md, "Damping": with the derivative (lead) terms and the presets'
+    gains `hover_paper`'s pitch loop crosses over at 140.3 rad/s with a 29.7° phase margin
+    (the P law: 7.9°), the bias drift is 0.5 mm over 2 s, and Fig. 10's linear tracking
+    at 3 Hz (`pitch_rate_sine_paper`, pitch integral on the attitude) is 0.80 ∠ −1.1°."""
     model = hover_model_with_feedthrough
     margins = analysis.loop_margins(model, load("hover_paper"), 0)
     drift = analysis.bias_drift(model, load("hover_paper"), (0.0, -0.7, 0.0))
@@ -420,17 +448,16 @@ def test_the_rate_lead_restores_phase_at_the_pitch_crossover(hover_model_with_fe
     print(f"lead: crossover {margins['crossover']:.2f} rad/s, phase margin "
           f"{margins['phase_margin']:.2f}°; drift {drift * 1e3:.2f} mm; tracking "
           f"{abs(t):.3f} ∠ {math.degrees(np.angle(t)):+.2f}°")
-    assert margins["crossover"] == pytest.approx(70.3, abs=0.05)
-    assert margins["phase_margin"] == pytest.approx(25.7, abs=0.05)
-    assert drift * 1e3 == pytest.approx(2.0, abs=0.05)
-    assert abs(t) == pytest.approx(1.09, abs=0.005)
-    assert math.degrees(np.angle(t)) == pytest.approx(9.8, abs=0.05)
+    assert margins["crossover"] == pytest.approx(140.3, abs=0.05)
+    assert margins["phase_margin"] == pytest.approx(29.7, abs=0.05)
+    assert drift * 1e3 == pytest.approx(0.5, abs=0.05)
+    assert abs(t) == pytest.approx(0.80, abs=0.005)
+    assert math.degrees(np.angle(t)) == pytest.approx(-1.1, abs=0.05)
 
 
 def test_forward_step_paper_modes_about_forward_flight(forward_model_with_feedthrough):
-    """docs/control.md, "Damping": about 0.3 m/s `forward_step_paper` keeps the slow real
-    mode (+0.31 /s, the spiral of the hovering sideslip coefficients) and its least-damped
-    oscillation is at ζ = 0.160."""
+    """docs/control.md, "Damping": about 0.3 m/s every mode of `forward_step_paper` decays
+    (the slowest real one at −0.10 /s) and the least-damped oscillation is at ζ = 0.539."""
     lam = analysis.closed_loop(forward_model_with_feedthrough,
                                load("forward_step_paper")).eigenvalues
     lam = lam[np.abs(lam) > 1e-6]
@@ -439,5 +466,5 @@ def test_forward_step_paper_modes_about_forward_flight(forward_model_with_feedth
     zeta = (-oscillating.real / np.abs(oscillating)).min()
     print(f"forward_step_paper at 0.3 m/s: largest real {real:.3f}, least ζ oscillating "
           f"{zeta:.4f}")
-    assert real.imag == 0 and real.real == pytest.approx(0.31, abs=0.005)
-    assert zeta == pytest.approx(0.160, abs=0.0005)
+    assert real.imag == 0 and real.real == pytest.approx(-0.10, abs=0.005)
+    assert zeta == pytest.approx(0.539, abs=0.0005)

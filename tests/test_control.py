@@ -248,3 +248,51 @@ def test_with_the_command_filter_the_derivative_acts_on_the_filtered_error():
         moved = max(moved, abs(still.step(i * 1e-3, ZERO, 1e-3).stroke_mean - 0.01 * w))
     assert worst < 1e-12
     assert moved > 1e-3  # 1e-4 × the filtered command's slope (tens of rad/s²)
+
+
+def test_the_rate_limit_clamps_the_velocity_loop_and_stops_its_integral():
+    """velocity.rate_limit: a 0.3 m/s error at 124 rad/s per m/s asks 37.2 rad/s; the
+    set-point stays at the 6 rad/s clamp and the integral does not wind up while it is
+    held there (conditional integration), so the law leaves the clamp as soon as the error
+    falls below 6/124 m/s."""
+    law = {"enabled": True, "gain_p": -124.0, "gain_i": -1360.0, "setpoint": 0.3,
+           "rate_limit": 6.0}
+    c = controller(forward_velocity=law)
+    for i in range(200):
+        c.step(i * 1e-3, ZERO, 1e-3)
+        assert c.signals["setpoint_pitch_rate"] == -6.0
+    assert c.forward.integral == 0.0
+    c.step(0.2, ZERO | {"forward_velocity": 0.29}, 1e-3)  # e = 0.01: −1.24 − 0.0136
+    assert c.signals["setpoint_pitch_rate"] == pytest.approx(-124 * 0.01 - 1360 * 1e-5)
+    unclamped = controller(forward_velocity=law | {"rate_limit": None})
+    unclamped.step(0.0, ZERO, 1e-3)
+    assert unclamped.signals["setpoint_pitch_rate"] == pytest.approx(-124 * 0.3 - 1360 * 3e-4)
+
+
+def test_a_velocity_loop_adds_to_the_scheduled_rate_set_point():
+    """The forward loop's output adds to a scheduled pitch-rate command (hand value:
+    2 + (−2)·(0.3 − 0.1) = 1.6 rad/s)."""
+    c = controller(angular_rate={"setpoint_pitch_rate": 2.0},
+                   forward_velocity={"enabled": True, "gain_p": -2.0, "setpoint": 0.3})
+    c.step(0.0, ZERO | {"forward_velocity": 0.1}, 1e-3)
+    assert c.signals["setpoint_pitch_rate"] == pytest.approx(1.6)
+
+
+def test_the_attitude_pitch_integral_ignores_the_rate_estimate_s_bias():
+    """angular_rate.pitch_integral: attitude. With the body held still (pitch 0.8 rad,
+    rate 0) and a −0.7 rad/s bias on the rate estimate, the rate integral ramps at 0.7
+    rad/s (0.7 rad after 1 s) while the attitude integral stays ∫ω* dt − Δθ = 0; after
+    the body pitches up by 0.1 rad it is −0.1 rad."""
+    est = ZERO | {"pitch_rate": -0.7, "pitch_attitude": 0.8}
+    law = {"gain_pitch": 0.0, "integral_pitch": 1.0}
+    ramp, held = controller(angular_rate=law), controller(angular_rate=law | {
+        "pitch_integral": "attitude"})
+    for i in range(1000):
+        m_ramp, m_held = ramp.step(i * 1e-3, est, 1e-3), held.step(i * 1e-3, est, 1e-3)
+    assert m_ramp.stroke_mean == pytest.approx(0.7, rel=1e-9)
+    assert m_held.stroke_mean == 0.0
+    m = held.step(1.0, est | {"pitch_attitude": 0.9}, 1e-3)
+    assert m.stroke_mean == pytest.approx(-0.1, abs=1e-12)
+    fresh = controller(angular_rate=law | {"pitch_integral": "attitude"})
+    fresh.load_state_dict(held.state_dict())
+    assert (fresh.pitch_command, fresh.pitch_start) == (held.pitch_command, held.pitch_start)

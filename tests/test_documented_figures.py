@@ -47,13 +47,13 @@ def test_paper_chain_presets_figures():
     print(f"hover_paper {max_distance(hover) * 1e3:.3f} mm over {hover['t'][-1]:.1f} s; "
           f"vertical_velocity_step_paper {vz[settled].mean():.5f} ± {vz[settled].std():.5f} m/s")
     assert hover["t"][-1] == pytest.approx(2.0)
-    assert max_distance(hover) * 1e3 == pytest.approx(**stated(5.9, 1))
+    assert max_distance(hover) * 1e3 == pytest.approx(**stated(1.7, 1))
     assert vz[settled].mean() == pytest.approx(**stated(0.1000, 4))
     assert vz[settled].std() == pytest.approx(**stated(0.0002, 4))
 
 
 @pytest.mark.parametrize(("name", "r_stated", "ratio_stated"),
-                         [("pitch_rate_sine", 0.95, 0.95), ("pitch_rate_sine_paper", 0.97, 1.13)])
+                         [("pitch_rate_sine", 0.95, 0.95), ("pitch_rate_sine_paper", 0.99, 0.81)])
 def test_pitch_rate_tracking_correlation_and_gain(name, r_stated, ratio_stated):  # Fig. 10
     f, r = preset_run(name)
     t = r["t"]
@@ -89,11 +89,11 @@ def test_forward_step_paper_speed_body_angles_and_pitch_swing():  # Fig. 11, pap
     print(f"forward_step_paper {speed:.4f} m/s, within ±10 % from {outside[-1]:.3f} s; body "
           f"angle {pitch[0]:.2f}° → {pitch.min():.2f}° → {settled_mean(t, pitch, 0.5):.2f}°; "
           f"pitch swing after 1 s {swing:.3f}° peak to peak")
-    assert speed == pytest.approx(**stated(0.299, 3))
-    assert outside[-1] == pytest.approx(**stated(0.74, 2))
-    assert (pitch[0], pitch.min()) == pytest.approx((45, 34), abs=0.5)
+    assert speed == pytest.approx(**stated(0.300, 3))
+    assert outside[-1] == pytest.approx(**stated(0.22, 2))
+    assert (pitch[0], pitch.min()) == pytest.approx((45, 24), abs=0.5)
     assert settled_mean(t, pitch, 0.5) == pytest.approx(**stated(39.8, 1))
-    assert swing == pytest.approx(**stated(0.9, 1))
+    assert swing == pytest.approx(**stated(0.6, 1))
 
 
 # docs/control.md: steady body angle at 0.1–0.4 m/s (`forward_step`, last 0.5 s).
@@ -281,8 +281,8 @@ def test_hover_settles_at_the_body_angle_of_docs_conventions_md():
 # passed), against issue 10's target of 0.5° amplitude (1.0° peak to peak), and the
 # heading rate over the last 0.5 s (target: within 1 °/s of the set-point, 0, after a
 # lateral disturbance).
-PITCH_SWING = {("hover", 0.5): 0.10, ("hover_halteres", 0.5): 2.0, ("hover_paper", 0.5): 0.9,
-               ("vertical_velocity_step_paper", 0.5): 0.9, ("altitude_hold", 0.5): 0.285,
+PITCH_SWING = {("hover", 0.5): 0.10, ("hover_halteres", 0.5): 2.0, ("hover_paper", 0.5): 0.6,
+               ("vertical_velocity_step_paper", 0.5): 0.3, ("altitude_hold", 0.5): 0.285,
                ("vertical_velocity_step", 0.5): 0.21, ("lateral_step", 0.5): 0.25,
                ("forward_step", 1.0): 0.18, ("gust_rejection", 0.5): 4.75,
                ("gust_rejection", 1.5): 0.095}

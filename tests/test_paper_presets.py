@@ -20,7 +20,10 @@ def test_paper_presets_close_the_rate_loop_on_halteres_through_g(name):
     s = load(name)
     assert s.sensors.halteres and s.controller.sensing.rates == "halteres"
     assert s.halteres.response == "paper" and not s.halteres.ideal
-    assert s.controller.angular_rate.integral_pitch == 0.0  # Eq. 30 is P
+    # Eq. 30 is P; pitch_rate_sine_paper's integral is on the sensed attitude, so the
+    # estimate's bias does not ramp it (docs/control.md).
+    rate = s.controller.angular_rate
+    assert rate.integral_pitch == 0.0 or rate.pitch_integral == "attitude"
 
 
 def test_hover_paper_holds_position_within_10_mm_for_2_s():
@@ -65,8 +68,8 @@ def test_with_the_sideslip_correction_hover_paper_rides_out_a_yaw_kick():
     """Issue 10: after a perturbation the yaw rate returns within 1 °/s of its set-point.
     Without the correction the same kick grows into a turn (tests/test_analysis.py
     measures its growth rate against the linear model)."""
-    f0, r = preset_run("hover_paper", YAW_KICK, "duration=1.5")
-    _, free = preset_run("hover_paper", YAW_KICK, "duration=1.5", *NO_SIDESLIP_CORRECTION)
+    f0, r = preset_run("hover_paper", YAW_KICK)
+    _, free = preset_run("hover_paper", YAW_KICK, *NO_SIDESLIP_CORRECTION)
     t = r["t"]
     late = (t > t[-1] - 0.5) & (t < t[-1] - 0.005)
     rate = np.degrees(np.polyfit(t[late], r["yaw"][late], 1)[0])
@@ -77,8 +80,8 @@ def test_with_the_sideslip_correction_hover_paper_rides_out_a_yaw_kick():
           f"|y| ≤ {np.abs(r['y']).max() * 1e3:.2f} mm")
     assert abs(rate) <= 1.0
     assert abs(uncorrected) > 1.0  # and growing
-    assert rate == pytest.approx(-0.01, abs=0.005)  # docs/control.md, at its precision
-    assert uncorrected == pytest.approx(9.5, abs=0.05)
+    assert rate == pytest.approx(0.00, abs=0.005)  # docs/control.md, at its precision
+    assert uncorrected == pytest.approx(4.2, abs=0.05)
 
 
 def pitch_rate_tracking(f0: float, r: dict) -> tuple[float, float]:
@@ -100,17 +103,20 @@ def test_pitch_rate_sine_paper_tracks_the_command():  # Fig. 10
     assert c.max() == pytest.approx(6.0, abs=0.01)  # the command itself, not the filtered
     pitch = np.degrees(r["pitch"])
     print(f"body angle {pitch.min():.2f}°–{pitch.max():.2f}° (no forward-velocity loop)")
-    assert (pitch.min(), pitch.max()) == pytest.approx((24, 79), abs=0.5)  # docs/control.md
+    # The sine's own ±18° about the start: the attitude-based pitch integral holds the
+    # mean (with the P law alone it wandered over 24°–79°).
+    assert (pitch.min(), pitch.max()) == pytest.approx((33.8, 72.1), abs=0.05)  # docs
     assert corr >= 0.85
     assert 0.75 <= ratio <= 1.25
 
 
 def test_without_the_command_filter_the_rate_leads_the_command():
-    """The P law through G(s) alone drives ω towards ω*/Ĝ, 46° ahead of a 3 Hz command
-    (docs/control.md): r stays below cos 46° = 0.69; measured 0.68."""
-    f0, r = preset_run("pitch_rate_sine_paper", "controller.angular_rate.command_filter=none")
+    """The P law (Eq. 30, no pitch integral) through G(s) alone drives ω towards ω*/Ĝ,
+    46° ahead of a 3 Hz command (docs/control.md): r stays below cos 46° = 0.69."""
+    f0, r = preset_run("pitch_rate_sine_paper", "controller.angular_rate.command_filter=none",
+                       "controller.angular_rate.integral_pitch=0")
     corr, ratio = pitch_rate_tracking(f0, r)
     print(f"pitch_rate_sine_paper, no set-point filter: r = {corr:.4f}, amplitude ratio "
           f"{ratio:.4f}")
     assert corr < math.cos(math.radians(46))
-    assert corr == pytest.approx(0.68, abs=0.005)
+    assert corr == pytest.approx(0.60, abs=0.005)
