@@ -276,26 +276,22 @@ def test_linear_figures_of_docs_control_md(hover_model, hover_model_with_feedthr
         "hover_paper": (0.538, 3, -171 + 267j, 0),
         "vertical_velocity_step_paper": (0.538, 3, None, 0),
         "forward_step_paper": (0.538, 3, None, 0),
-        "hover_halteres": (0.547, 3, -136 + 208j, 0),
+        "hover_halteres": (0.566, 3, -21.6 + 31.4j, 1),
         "pitch_rate_sine_paper": (0.532, 3, -77 + 123j, 0)}
     for name, (zeta, dz, lam, dl) in stated.items():
-        # The paper-chain presets as `flycore analyse` models them: with the Coriolis
+        # The presets on the halteres as `flycore analyse` models them: with the Coriolis
         # estimators' rectified ripple (haltere_feedthrough).
-        got = _least_damped(hover_model_with_feedthrough if name.endswith("_paper") else m,
-                            name)
+        coriolis = analysis.uses_coriolis_estimates(load(name))
+        got = _least_damped(hover_model_with_feedthrough if coriolis else m, name)
         print(f"{name}: least damped {got:.2f}, ζ {-got.real / abs(got):.4f}")
         assert -got.real / abs(got) == pytest.approx(zeta, abs=0.5 * 10.0**-dz)
         if lam is not None:
             assert (got.real, got.imag) == pytest.approx((lam.real, lam.imag),
                                                          abs=0.5 * 10.0**-dl)
-    # hover_halteres with its estimators' feedthrough: a lightly damped lateral oscillation.
-    got = _least_damped(hover_model_with_feedthrough, "hover_halteres")
-    assert got.real == pytest.approx(-0.012, abs=0.0005)
-    assert got.imag == pytest.approx(3.7, abs=0.05)
-    assert -got.real / abs(got) == pytest.approx(0.003, abs=0.0005)
-    corrected = analysis.closed_loop(hover_model_with_feedthrough, load("hover_halteres", [
-        "controller.sensing.sideslip_roll=10.4", "controller.sensing.sideslip_yaw=-13.1"]))
-    assert corrected.damping().min() == pytest.approx(0.383, abs=0.0005)
+    # hover_halteres without its sideslip correction: a real lateral mode grows.
+    uncorrected = analysis.closed_loop(hover_model_with_feedthrough, load(
+        "hover_halteres", list(NO_SIDESLIP_CORRECTION))).eigenvalues
+    assert uncorrected.real.max() == pytest.approx(4.19, abs=0.005)
     # The shared gains were chosen about hover and 0.3 m/s forward flight together.
     forward = analysis.linearize(load("forward_step"), forward_speed=0.3)
     got = _least_damped(forward, "forward_step")

@@ -33,8 +33,8 @@ def test_hover_presets_stay_within_the_stated_distance():
           f"{max_distance(halteres) * 1e3:.3f} mm over 2 s; haltere pitch bias {bias:+.3f} rad/s")
     assert hover["t"][-1] == pytest.approx(2.0) and halteres["t"][-1] == pytest.approx(2.0)
     assert max_distance(hover) * 1e3 == pytest.approx(**stated(1.9, 1))
-    assert max_distance(halteres) * 1e3 == pytest.approx(**stated(7.0, 1))
-    assert bias == pytest.approx(**stated(-0.75, 2))
+    assert max_distance(halteres) * 1e3 == pytest.approx(**stated(5.5, 1))
+    assert bias == pytest.approx(**stated(-0.74, 2))
 
 
 def test_paper_chain_presets_figures():
@@ -281,7 +281,7 @@ def test_hover_settles_at_the_body_angle_of_docs_conventions_md():
 # passed), against issue 10's target of 0.5° amplitude (1.0° peak to peak), and the
 # heading rate over the last 0.5 s (target: within 1 °/s of the set-point, 0, after a
 # lateral disturbance).
-PITCH_SWING = {("hover", 0.5): 0.10, ("hover_halteres", 0.5): 2.0, ("hover_paper", 0.5): 0.6,
+PITCH_SWING = {("hover", 0.5): 0.10, ("hover_halteres", 0.5): 0.39, ("hover_paper", 0.5): 0.6,
                ("vertical_velocity_step_paper", 0.5): 0.3, ("altitude_hold", 0.5): 0.285,
                ("vertical_velocity_step", 0.5): 0.21, ("lateral_step", 0.5): 0.25,
                ("forward_step", 1.0): 0.18, ("gust_rejection", 0.5): 4.75,

@@ -99,7 +99,7 @@ def test_the_docs_example_runs_and_the_paper_controller_beats_a_random_policy(ca
     # 1 − distance/2 cm), at the docs' per-step figure; the random policy's mode jumps
     # tumble the fly within steps.
     assert "after 0.300 s" in printed.splitlines()[0]
-    assert paper / steps == pytest.approx(0.62, abs=0.005)
+    assert paper / steps == pytest.approx(0.70, abs=0.005)
     assert random < 0.1 * steps
 
 
