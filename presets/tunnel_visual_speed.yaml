@@ -13,8 +13,12 @@ description: >
   37's coefficients recalibrated for them by tunnel_gains (window 0.5 s) and the
   steering gain scaled to keep the tunnel preset's gain per m of offset (all measured on
   the mid-line at the start x). No derivative term on the forward velocity: the visual
-  estimate flickers as the checks pass, and its derivative upset the attitude.
-duration: 1.5
+  estimate flickers as the checks pass, and its derivative upset the attitude. The
+  translational estimates are averaged over 20 ms (four wingbeats) and the forward gain
+  is 8x lower than the tunnel preset's: with the tunnel preset's 5 ms and gain the lag
+  and flicker of the visual estimate kept the body pitching by 7.7 deg peak to peak at
+  2 Hz (docs/control.md).
+duration: 2.5
 # The state at t = 0: position (m), velocity (m/s), angles in degrees.
 initial:
   position:
@@ -45,7 +49,7 @@ controller:
   # over one wingbeat. Rate and velocity gains are presets/hover.yaml's.
   sensing:
     rates: wingbeat
-    translation_window: 0.005
+    translation_window: 0.02   # 4 wingbeats: the visual estimate's flicker (docs/control.md)
     velocity: visual
     forward_flow_gain: 0.1533
     time_constant: 0.005
@@ -65,7 +69,7 @@ controller:
   # Eq. 32: forward-velocity error (m/s) to the pitch-rate set-point.
   forward_velocity:
     enabled: true
-    gain_p: -16.13
+    gain_p: -2.0
     gain_d: 0.0
     gain_i: -0.7077
     setpoint: 0.2

@@ -204,12 +204,12 @@ def test_tunnel_on_the_visual_speed_estimate_figures():
     est = r["estimate_forward_velocity"][late]
     print(f"{travelled:.4f} m in {r['t'][-1]:.1f} s, max |y| {y_max * 1e3:.2f} mm; last 0.5 s "
           f"{r['vx'][late].mean():.4f} m/s, estimate {est.mean():.4f} ± {est.std():.4f}")
-    assert r["t"][-1] == pytest.approx(1.5)
-    assert travelled == pytest.approx(**stated(0.355, 3))
-    assert y_max * 1e3 == pytest.approx(**stated(12.4, 1))
-    assert r["vx"][late].mean() == pytest.approx(**stated(0.215, 3))
-    assert est.mean() == pytest.approx(**stated(0.198, 3))
-    assert est.std() == pytest.approx(**stated(0.039, 3))
+    assert r["t"][-1] == pytest.approx(2.5)
+    assert travelled == pytest.approx(**stated(0.505, 3))
+    assert y_max * 1e3 == pytest.approx(**stated(12.0, 1))
+    assert r["vx"][late].mean() == pytest.approx(**stated(0.219, 3))
+    assert est.mean() == pytest.approx(**stated(0.208, 3))
+    assert est.std() == pytest.approx(**stated(0.027, 3))
 
 
 def yaw_torque_per_yaw_mode(delta: float) -> float:
@@ -285,7 +285,8 @@ PITCH_SWING = {("hover", 0.5): 0.10, ("hover_halteres", 0.5): 0.39, ("hover_pape
                ("vertical_velocity_step_paper", 0.5): 0.3, ("altitude_hold", 0.5): 0.285,
                ("vertical_velocity_step", 0.5): 0.21, ("lateral_step", 0.5): 0.25,
                ("forward_step", 1.0): 0.18, ("gust_rejection", 0.5): 4.75,
-               ("gust_rejection", 1.5): 0.095}
+               ("gust_rejection", 1.5): 0.095, ("tunnel", 0.5): 0.33,
+               ("tunnel_visual_speed", 0.5): 0.88}
 HEADING_RATE = {"gust_rejection": -0.1, "lateral_step": 0.4, "hover": 0.0, "hover_paper": 0.0}
 
 
