@@ -17,7 +17,8 @@ def _first_beat_pitch_rate(preset: str, start: str) -> float:
     return float(np.mean(rec["pitch_rate"][first]))
 
 
-@pytest.mark.parametrize("preset", ["hover", "hover_halteres", "hover_paper", "forward_step", "tunnel"])
+@pytest.mark.parametrize("preset", ["hover", "hover_halteres", "hover_paper", "forward_step",
+                                    "tunnel"])
 def test_first_wingbeat_mean_pitch_rate_is_small(preset):
     """Acceptance: |mean pitch rate| ≤ 2 rad/s over the first wingbeat. Started from rest,
     the body's velocity is its periodic ripple minus the ripple's value at the start
