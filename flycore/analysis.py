@@ -344,8 +344,6 @@ class _Loop:
     """The controller of flycore.control as linear code on a state vector (SI)."""
 
     def __init__(self, lp: LinearPlant, scenario: Scenario):
-        from flycore.halteres import response_filter
-
         cfg = scenario.controller
         if cfg is None:
             raise ValueError("the scenario has no controller to analyse")
@@ -361,10 +359,7 @@ class _Loop:
         if cfg.sensing.rates == "halteres" and not hal.ideal and lp.feedthrough is not None:
             self.feedthrough = np.asarray(lp.feedthrough, dtype=float)
         if cfg.sensing.rates == "halteres" and not (hal.ideal and not hal.ideal_filter):
-            if hal.response == "paper":
-                self.rate_filter = _filter_ss(*response_filter(True))
-            else:
-                self.rate_filter = _filter_ss([1.0], [hal.response_time_constant, 1.0])
+            self.rate_filter = _filter_ss(*hal.response_tf())  # as flycore.halteres
         elif cfg.sensing.rates == "wingbeat":  # no filter: the wingbeat's net rotation
             self.rate_filter = (np.zeros((0, 0)), np.zeros(0), np.zeros(0), 1.0)
         else:
