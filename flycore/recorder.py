@@ -23,12 +23,11 @@ class Recorder:
         self.columns = list(columns)
         self.index = {c: i for i, c in enumerate(self.columns)}
         self.window = window
-        # A window is allocated and touched at once (NaN), so a live session's memory is
-        # what it will stay at, and growth after start means a leak.
-        self._data = (np.full((window, len(self.columns)), np.nan) if window
-                      else np.empty((1024, len(self.columns))))
-        self._n = 0  # rows ever appended
-        self._start = 0  # ring-buffer start (bounded mode)
+        # Rows are allocated as they come (doubling), a window's up to its size and then
+        # reused as a ring: a live session asks for no memory it has not recorded yet.
+        self._data = np.empty((min(window, 1024) if window else 1024, len(self.columns)))
+        self._n = 0  # rows ever appended (the next row's absolute index)
+        self._lo = 0  # absolute index of the oldest row kept
 
     @classmethod
     def from_array(cls, columns: list[str], data: np.ndarray) -> Recorder:
@@ -36,21 +35,23 @@ class Recorder:
         Parquet recording, so that it saves exactly as the original would."""
         rec = cls(columns)
         rec._data = np.array(data, dtype=float, copy=True).reshape(-1, len(columns))
-        rec._n = rec._data.shape[0]
+        rec._n, rec._lo = rec._data.shape[0], 0
         return rec
 
     def __len__(self) -> int:
-        return min(self._n, self.window) if self.window else self._n
+        return self._n - self._lo
 
     def append(self, row: np.ndarray) -> None:
         """Append one row (values in `columns` order)."""
-        if self.window:
-            self._data[self._n % self.window] = row
-        else:
-            if self._n == self._data.shape[0]:
-                self._data = np.concatenate([self._data, np.empty_like(self._data)])
-            self._data[self._n] = row
+        cap = self._data.shape[0]
+        if self._n >= cap and (not self.window or cap < self.window):
+            grown = 2 * cap if not self.window else min(2 * cap, self.window)
+            self._data = np.concatenate([self._data, np.empty((grown - cap,
+                                                                len(self.columns)))])
+        self._data[self._n % self._data.shape[0]] = row
         self._n += 1
+        if self.window and self._n - self._lo > self.window:
+            self._lo += 1  # the ring's oldest row was just overwritten
 
     def rows_since(self, n: int) -> np.ndarray:
         """Rows appended after the first n (an unbounded recorder; a view, not a copy) —
@@ -61,10 +62,11 @@ class Recorder:
 
     def array(self) -> np.ndarray:
         """All kept rows, oldest first, as an (n, columns) array (a copy)."""
-        if not self.window or self._n <= self.window:
-            return self._data[: len(self)].copy()
-        k = self._n % self.window
-        return np.concatenate([self._data[k:], self._data[:k]])
+        cap = self._data.shape[0]
+        a, b = self._lo % cap, self._n % cap
+        if self._n - self._lo < cap and a <= b:  # not wrapped (or empty)
+            return self._data[a:a + len(self)].copy()
+        return np.concatenate([self._data[a:], self._data[:b]])
 
     def __getitem__(self, column: str) -> np.ndarray:
         return self.array()[:, self.index[column]]
@@ -74,8 +76,10 @@ class Recorder:
         return {c: a[:, i] for i, c in enumerate(self.columns)}
 
     def truncate(self, n: int) -> None:
-        """Forget rows appended after the first n (to restore a snapshot)."""
+        """Forget rows appended after the first n (to restore a snapshot). A ring keeps
+        only those of the first n it still holds: rows it has overwritten are gone."""
         self._n = min(self._n, n)
+        self._lo = min(self._lo, self._n)
 
     def kept_columns(self, data: np.ndarray | None = None) -> list[str]:
         """The columns a file gets: those with a value in at least one row (of `data`,
