@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -111,17 +112,38 @@ class Recorder:
             data = data[data[:, self.index["t"]] >= since]
         columns = self.kept_columns(data)
         a = data[:, [self.index[c] for c in columns]] + 0.0  # −0.0 + 0.0 = 0.0
-        if path.suffix == ".csv":
-            np.savetxt(path, a, delimiter=",", header=",".join(columns), comments="",
-                       fmt="%.10g")
-            if provenance is not None:
-                prov.write_sidecar(path, provenance)
-        else:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
+        # Written whole under a temporary name, synced, then renamed: a crash or a full
+        # disk leaves the old file (or none), never half a recording.
+        part = path.with_name(f".{path.stem}.part{path.suffix}")
+        try:
+            if path.suffix == ".csv":
+                np.savetxt(part, a, delimiter=",", header=",".join(columns), comments="",
+                           fmt="%.10g")
+            else:
+                import pyarrow as pa
+                import pyarrow.parquet as pq
 
-            table = pa.table({c: a[:, i] for i, c in enumerate(columns)})
-            if provenance is not None:
-                table = prov.attach(table, provenance)
-            pq.write_table(table, path)
+                table = pa.table({c: a[:, i] for i, c in enumerate(columns)})
+                if provenance is not None:
+                    table = prov.attach(table, provenance)
+                pq.write_table(table, part)
+            replace_synced(part, path)
+        except BaseException:
+            part.unlink(missing_ok=True)
+            raise
+        if path.suffix == ".csv" and provenance is not None:
+            prov.write_sidecar(path, provenance)
         return data.shape[0]
+
+
+def replace_synced(part: Path, path: Path) -> None:
+    """Rename a fully written file over `path` durably: its data synced first, then the
+    rename, then the folder (so a power loss leaves the old file or the new one)."""
+    with open(part, "rb+") as f:
+        os.fsync(f.fileno())
+    os.replace(part, path)
+    fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)

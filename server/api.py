@@ -89,17 +89,14 @@ def check_tables(document: dict, overrides: dict, files_dir: Path) -> None:
 
 def check_cost(scenario: scn.Scenario) -> None:
     """A headless run from a client may not ask for more work or memory than a server
-    can give: its physics steps and recorded rows are bounded."""
-    steps = scenario.duration / scenario.dt
-    rows = scenario.duration / scenario.record.interval
-    if steps > sc.MAX_STEPS:
-        raise CommandError(422, f"duration: {scenario.duration} s at dt = {scenario.dt} s is "
-                           f"{steps:.3g} physics steps; a run may take at most "
-                           f"{sc.MAX_STEPS:.3g}", "duration")
-    if rows > sc.MAX_ROWS:
-        raise CommandError(422, f"record.interval: {scenario.duration} s every "
-                           f"{scenario.record.interval} s is {rows:.3g} rows; a run may "
-                           f"record at most {sc.MAX_ROWS:.3g}", "record.interval")
+    can give: its work (physics steps and vision frames) and recorded rows are bounded
+    (server/cost.py, the same estimate as for live loads)."""
+    from .cost import CostError, check_run
+
+    try:
+        check_run(scenario)
+    except CostError as err:
+        raise CommandError(422, str(err), err.field) from None
 
 
 def build_document(req: sc.ScenarioRequest, files_dir: Path,
@@ -132,6 +129,8 @@ def build_document(req: sc.ScenarioRequest, files_dir: Path,
 
 def state_document(session: Session) -> dict:
     values, meta = session.read()
+    if not session.alive:  # the last snapshot of a session that died: say so
+        meta = {**meta, "status": "stopped", "reason": session.health()["detail"]}
     s = bd.signals(values)
     speed = float(bd.field(values, "speed")[0])
     c = {k: _clean(v) for k, v in s.items()}
@@ -197,12 +196,16 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     headless = APIRouter(tags=["runs"], responses=ERRORS)
     files = APIRouter(tags=["files"], responses=ERRORS)
 
-    @meta.get("/health", response_model=sc.Health)
+    @meta.get("/health", response_model=sc.Health, responses={503: {"model": sc.Health}})
     def health():
-        """Liveness and version (answers while the session runs, pauses or has diverged)."""
-        alive = session.process.is_alive()
-        return {"status": "ok", "version": flycore.__version__,
-                "session": "alive" if alive else "stopped"}
+        """Liveness and version: 200 ``ok`` while the session process is alive (running,
+        paused or diverged), 503 ``degraded`` while it is down (``restarting``, or
+        ``stopped`` when it cannot be restarted), with why."""
+        report = session.health()
+        ok = report["session"] == "alive"
+        body = {"status": "ok" if ok else "degraded", "version": flycore.__version__,
+                **report}
+        return body if ok else JSONResponse(body, status_code=503)
 
     @meta.get("/presets", response_model=list[sc.Preset])
     def presets():

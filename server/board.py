@@ -33,7 +33,7 @@ SIGNALS = (STATE_COLUMNS + HALTERE_COLUMNS + VISION_COLUMNS
 MAX_WINGS = 8  # the scenario schema's limit (MorphologyConfig.wings)
 N_OMMATIDIA = 642  # the paper's eye (flycore.eye: icosphere of 3 subdivisions)
 
-STATUS = ("paused", "running", "diverged", "loading")
+STATUS = ("paused", "running", "diverged", "loading", "failed")
 
 LAYOUT: dict[str, int] = {
     "seq": 1,

@@ -11,6 +11,7 @@ or a sine) is not a number and gets no slider. `enabled` flags become checkboxes
 from __future__ import annotations
 
 import math
+import sys
 import typing
 from dataclasses import dataclass
 
@@ -65,17 +66,27 @@ def slider_range(value: float, info) -> tuple[float, float, float]:
     lo, hi, lo_open, hi_open = _bounds(info)
     a = abs(value)
     soft = (value - 3 * a, value + 3 * a) if a > 0 else (-1.0, 1.0)
+    if not _usable(soft[1] - soft[0]):  # a subnormal or a huge value: a unit span
+        soft = (-1.0, 1.0)
     width = soft[1] - soft[0]
     if math.isfinite(lo) and math.isfinite(hi) and hi - lo <= USABLE_SPAN * width:
         r_lo, r_hi = lo, hi
     else:
         r_lo, r_hi = max(soft[0], lo), min(soft[1], hi)
+    if not _usable(r_hi - r_lo):  # bounds that leave no span a slider can step through
+        r_lo, r_hi = (lo, hi) if _usable(hi - lo) else (-1.0, 1.0)
     step = 10 ** math.floor(math.log10((r_hi - r_lo) / 200))
     if lo_open and r_lo <= lo:
         r_lo = lo + step
     if hi_open and r_hi >= hi:
         r_hi = hi - step
     return r_lo, r_hi, step
+
+
+def _usable(span: float) -> bool:
+    """A span a slider can show: finite, and wide enough that a 200th of it is a normal
+    float (5e-324 gives a span whose log is undefined)."""
+    return math.isfinite(span) and span / 200 >= sys.float_info.min
 
 
 def gain_specs(gains: dict) -> list[GainSpec]:

@@ -1,9 +1,11 @@
 """`flycore serve`: the server process (uvicorn + FastAPI, and the viser viewer) beside
 the session process that owns the live simulation, and the run workers.
 
-Shutdown on Ctrl-C or SIGTERM: uvicorn stops serving, the viewer closes, the session
-saves its live recording under the data directory and exits, running headless runs are
-stopped and marked interrupted; the exit status is 0.
+Shutdown on Ctrl-C or SIGTERM (to the server alone or to its whole process group): uvicorn
+stops serving, the viewer closes, the session saves its live recording under the data
+directory (atomically) and exits, running headless runs are stopped and marked
+interrupted; the exit status is 0, or 1 when the recording could not be saved (the error
+says why, and which checkpoint is kept).
 """
 
 from __future__ import annotations
@@ -68,14 +70,21 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
         server.run()
     except CommandError as err:
         print(f"error: {err.message}", file=sys.stderr)
-        return 2
+        status = 2
+    else:
+        status = 0
     finally:
         if view is not None:
             view.close()
         runs.close()
         sweeps.close()
-        saved = session.close()
-        if saved:
-            print(f"live recording ({saved['rows']} rows) saved to {saved['path']}",
-                  flush=True)
-    return 0
+        try:
+            saved = session.close()
+        except CommandError as err:
+            print(f"error: {err.message}", file=sys.stderr, flush=True)
+            status = 1
+        else:
+            if saved:
+                print(f"live recording ({saved['rows']} rows) saved to {saved['path']}",
+                      flush=True)
+    return status

@@ -81,9 +81,13 @@ class Error(BaseModel):
 
 
 class Health(BaseModel):
-    status: Literal["ok"]
+    status: Literal["ok", "degraded"]
     version: str
-    session: str
+    session: Literal["alive", "restarting", "stopped"]
+    detail: str | None = Field(None, description="why the session is not alive")
+    restarts: int = Field(0, description="times the session process was restarted")
+    recovered: list[str] = Field(default_factory=list,
+                                 description="recordings kept from sessions that died")
 
 
 class Preset(BaseModel):
@@ -101,8 +105,8 @@ class State(BaseModel):
     state does not have (a sensor the scenario lacks, a diverged state) is null."""
 
     t: float = Field(description="s")
-    status: Literal["paused", "running", "diverged", "loading"]
-    reason: str | None = Field(None, description="why it diverged")
+    status: Literal["paused", "running", "diverged", "failed", "loading", "stopped"]
+    reason: str | None = Field(None, description="why it diverged, failed or stopped")
     diverged_at: float | None = None
     speed: float | Literal["max"]
     rtf: float = Field(description="achieved real-time factor over the last second")

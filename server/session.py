@@ -4,17 +4,25 @@ DART and the numba kernels hold the GIL, so a simulation in a thread beside the 
 server makes every request wait for it (ARCHITECTURE.md: `/state` p99 156 ms in a thread,
 3 ms from a process). Here the session process runs the simulation, paced to a chosen
 speed, and publishes a snapshot into shared memory after every chunk (`board.Board`);
-everything else sends it commands over a pipe and gets an answer — ok, or an error with
-an HTTP status and the field it names.
+everything else sends it typed commands (`commands`) over a pipe, each with a request id,
+and gets the answer to that request — ok, or an error with an HTTP status and the field
+it names.
 
-`Session` is the server-side handle; `SessionLoop` runs inside the session process.
+`Session` is the server-side handle; `SessionLoop` runs inside the session process. The
+handle supervises the process: when it dies, `/health` and `/state` say so and the
+handle starts a new one from the live scenario as it stood (the document loaded and
+every change since); the recording up to the last checkpoint is kept on disk.
 """
 
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 import multiprocessing as mp
+import multiprocessing.connection as mpc
+import os
+import sys
 import threading
 import time
 import traceback
@@ -24,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from . import board as bd
+from . import commands as cm
 
 # Wall-clock seconds of simulation between two looks at the command pipe (and two
 # snapshots) while running: 60 snapshots a second keeps a 60 Hz viewer fed.
@@ -32,6 +41,12 @@ MAX_CHUNK_SIM = 0.02  # s of simulated time per chunk at most, so commands stay 
 RTF_WINDOW = 1.0  # s of wall time over which the achieved real-time factor is averaged
 DISPLAY_EYE_PERIOD = 1 / 20  # s wall: the eye rendered for display when not in the loop
 MAX_CHANGES = 10_000  # live changes logged for a recording's provenance (≈ 2 kB each at most)
+CHECKPOINT_PERIOD = 10.0  # s of wall time between two checkpoints of the live recording
+CHECKPOINT = "checkpoint.parquet"  # under data_dir/session, replaced atomically
+COMMAND_TIMEOUT = 120.0  # s a command may take (a load builds meshes and kernels)
+RESTART_DELAY = 1.0  # s between a session's death and its restart
+MAX_RESTARTS = 5  # restarts within RESTART_WINDOW; past it the session stays stopped
+RESTART_WINDOW = 300.0  # s
 
 
 class CommandError(Exception):
@@ -73,7 +88,16 @@ class SessionLoop:
         self.sim = None
         self.status, self.reason, self.diverged_at = "paused", None, None
         self.speed: float | None = 1.0  # None: as fast as possible
-        self.revision = self.epoch = 0
+        # A restarted session counts on from its predecessor's board, so readers (the
+        # viewer) see its first load as a change.
+        before = self.board.values
+        self.revision, self.epoch = (int(before[bd.OFFSETS[k]][0]) + 1
+                                     if math.isfinite(before[bd.OFFSETS[k]][0]) else 0
+                                     for k in ("revision", "epoch"))
+        self.advancing = False
+        self.note: str | None = None
+        self._checkpoint_at, self._checkpoint_rows = time.perf_counter(), 0
+        self._checkpoint_failed = False
         self.preset: str | None = None
         self.gust_ids: list[int] = []
         self.next_gust = 1
@@ -96,6 +120,7 @@ class SessionLoop:
                 wait = 0.0
                 continue
             wait = 0.0
+            self.maybe_checkpoint()
             if not running:
                 continue
             now = time.perf_counter()
@@ -127,6 +152,12 @@ class SessionLoop:
             self.status, self.reason, self.diverged_at = "diverged", str(err), self.sim.t
             self.publish(meta=True)
             return
+        except Exception as err:  # a bug must not take the session down: it stops here
+            traceback.print_exc()
+            self.status, self.reason = "failed", f"{type(err).__name__}: {err}"
+            self.diverged_at = self.sim.t
+            self.publish(meta=True)
+            return
         now = time.perf_counter()
         samples = self._rtf_samples
         samples.append((now, self.sim.t))
@@ -137,32 +168,43 @@ class SessionLoop:
         self.publish()
 
     # --- commands --------------------------------------------------------------------
-    def handle(self, message: dict) -> None:
-        op, args = message["op"], message.get("args", {})
+    def handle(self, request: cm.Request) -> None:
+        command = request.command
+        revision = self.revision
         try:
-            method = getattr(self, f"op_{op}", None)
-            if method is None:
-                raise CommandError(400, f"unknown command {op!r}")
-            if self.sim is None and op not in ("load", "shutdown"):
+            if not isinstance(command, cm.Command):
+                raise CommandError(400, f"not a command: {type(command).__name__}")
+            if self.sim is None and not isinstance(command, cm.Load | cm.Shutdown):
                 raise CommandError(409, "no scenario is loaded")
-            reply = {"ok": True, "result": method(**args)}
+            method = getattr(self, f"op_{command.op}")
+            args = {k: getattr(command, k) for k in type(command).model_fields}
+            reply = cm.Reply(request.id, True, method(**args))
         except CommandError as err:
-            reply = {"ok": False, **err.as_dict()}
+            reply = cm.Reply(request.id, False, None, err.status, err.message, err.field)
         except Exception as err:  # a bug must not take the session down: report it
             traceback.print_exc()
-            reply = {"ok": False, "status": 500, "error": f"{type(err).__name__}: {err}",
-                     "field": None}
+            reply = cm.Reply(request.id, False, None, 500, f"{type(err).__name__}: {err}")
+        if self.revision != revision and self.sim is not None:  # kept for a restart
+            reply = cm.Reply(**{**reply.__dict__, "live": (
+                self.sim.scenario.model_dump(mode="json"), self.preset)})
         self.publish(meta=True)
         self.conn.send(reply)
 
-    def op_load(self, document: dict, preset: str | None = None) -> dict:
+    def op_load(self, document: dict, preset: str | None = None,
+                note: str | None = None) -> dict:
         from flycore.scenario import ScenarioError, validate
         from flycore.simulation import Simulation
+
+        from .cost import CostError, check_live
 
         try:
             scenario = validate(document)
         except ScenarioError as err:
             raise scenario_error(err) from None
+        try:  # every live load, from any way in, is bounded like a run (F8, F11)
+            check_live(scenario, self.window)
+        except CostError as err:
+            raise CommandError(422, str(err), err.field) from None
         before, self.status = self.status, "loading"
         self.publish(meta=True)
         try:
@@ -174,8 +216,9 @@ class SessionLoop:
         except (ValueError, OSError) as err:  # what a user's mesh or table files can cause
             self.status = before
             raise CommandError(422, f"the scenario does not build: {err}") from None
-        self.sim, self.preset = sim, preset
+        self.sim, self.preset, self.note = sim, preset, note
         self.initial = sim.snapshot()
+        self._checkpoint_rows = 0
         # Provenance of the live recording: the document as loaded and every live change
         # since, at the physics step it was made (flycore.provenance.replay redoes them).
         self.loaded_document = scenario.model_dump(mode="json")
@@ -200,9 +243,13 @@ class SessionLoop:
     def op_scenario(self) -> dict:
         return self.sim.scenario.model_dump(mode="json")
 
+    def _refuse_stopped(self) -> None:
+        if self.status in ("diverged", "failed"):
+            raise CommandError(409, f"the simulation {self.status} ({self.reason}); "
+                               "reset first")
+
     def op_start(self) -> None:
-        if self.status == "diverged":
-            raise CommandError(409, f"the simulation diverged ({self.reason}); reset first")
+        self._refuse_stopped()
         self.status = "running"
 
     def op_pause(self) -> None:
@@ -215,15 +262,37 @@ class SessionLoop:
         self.sim.restore(self.initial)
         self._after_jump()
 
-    def op_advance(self, duration: float) -> None:
-        if self.status == "diverged":
-            raise CommandError(409, f"the simulation diverged ({self.reason}); reset first")
-        self.status = "running"
-        end = self.sim.t + duration
-        while self.status == "running" and self.sim.t < end - self.sim.plant.dt / 2:
-            self.run_chunk(min(MAX_CHUNK_SIM, end - self.sim.t))
+    def op_advance(self, duration: float, wall: float) -> dict:
+        """Run `duration` s flat out, then pause. Commands that arrive meanwhile are
+        answered between chunks: a pause, reset or load ends the advance there, as does
+        `wall` seconds of work. Returns how far it got and why it stopped."""
+        if self.advancing:
+            raise CommandError(409, "an advance is already in progress")
+        self._refuse_stopped()
+        self.status, self.advancing = "running", True
+        end, give_up = self.sim.t + duration, time.perf_counter() + wall
+        stopped = None
+        try:
+            while self.sim.t < end - self.sim.plant.dt / 2:
+                if self.conn.poll(0):
+                    self.handle(self.conn.recv())
+                if self.quit or self.status != "running":
+                    stopped = "quit" if self.quit else self.status
+                    break
+                if time.perf_counter() > give_up:
+                    stopped = "wall"
+                    break
+                self.run_chunk(min(MAX_CHUNK_SIM, end - self.sim.t))
+                self.maybe_checkpoint()
+        finally:
+            self.advancing = False
         if self.status == "running":
             self.status = "paused"
+        if stopped == "wall":
+            raise CommandError(504, f"advance: stopped at t = {self.sim.t:.6g} s after "
+                               f"{wall:g} s of wall time (asked for {duration:g} s)",
+                               "duration")
+        return {"t": self.sim.t, "stopped": stopped}
 
     def op_speed(self, speed: float | None) -> None:
         self.speed = speed
@@ -320,7 +389,8 @@ class SessionLoop:
         the document as loaded, the changes since with their steps, and the step reached."""
         from flycore import provenance
 
-        return provenance.make(self.sim.scenario, "server session",
+        extra = {"note": self.note} if self.note else {}
+        return provenance.make(self.sim.scenario, "server session", **extra,
                                initial_scenario=self.loaded_document,
                                changes=copy.deepcopy(self.changes),
                                changes_dropped=self.changes_dropped,
@@ -331,13 +401,48 @@ class SessionLoop:
                                       provenance=self.op_provenance(since))
         return {"rows": rows, "path": path}
 
+    def maybe_checkpoint(self) -> None:
+        """Every CHECKPOINT_PERIOD of wall time, if rows were recorded since the last one,
+        save the live recording to data_dir/session/checkpoint.parquet (atomically: a
+        crash leaves the previous checkpoint whole). A failure is printed once and the
+        session goes on; the last good checkpoint stays."""
+        now = time.perf_counter()
+        if self.sim is None or now - self._checkpoint_at < CHECKPOINT_PERIOD:
+            return
+        self._checkpoint_at = now
+        rows = self.sim.recorder._n
+        if rows == self._checkpoint_rows:
+            return
+        out = self.data_dir / "session" / CHECKPOINT
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            self.op_recording(str(out))
+        except OSError as err:
+            if not self._checkpoint_failed:
+                print(f"flycore session: the checkpoint {out} failed: {err}", file=sys.stderr,
+                      flush=True)
+            self._checkpoint_failed = True
+            return
+        self._checkpoint_rows, self._checkpoint_failed = rows, False
+
     def op_shutdown(self) -> dict | None:
+        """Save the live recording (atomically) and stop; the checkpoint is then removed.
+        A save that fails answers 507 and leaves the last checkpoint in place."""
         self.quit = True
         if self.sim is None:
             return None
-        out = self.data_dir / "session" / time.strftime("recording-%Y%m%d-%H%M%S.parquet")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        return self.op_recording(str(out))
+        folder = self.data_dir / "session"
+        out = folder / time.strftime("recording-%Y%m%d-%H%M%S.parquet")
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            saved = self.op_recording(str(out))
+        except OSError as err:
+            kept = folder / CHECKPOINT
+            raise CommandError(507, f"the live recording could not be saved to {out}: "
+                               f"{err}" + (f"; the last checkpoint is kept at {kept}"
+                                           if kept.exists() else "")) from None
+        (folder / CHECKPOINT).unlink(missing_ok=True)
+        return saved
 
     # --- publishing ----------------------------------------------------------------------
     def publish(self, meta: bool = False) -> None:
@@ -432,7 +537,10 @@ def merge_patch(target: Any, patch: Any) -> Any:
 def session_main(conn, board_name: str, window: float, data_dir: str) -> None:
     import signal
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the server process decides when to stop
+    # The server process decides when to stop: a Ctrl-C or a SIGTERM to the whole process
+    # group (systemd, docker stop) reaches it too, and it then asks for the save.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     loop = SessionLoop(conn, board_name, window, Path(data_dir))
     try:
         loop.serve()
@@ -443,56 +551,194 @@ def session_main(conn, board_name: str, window: float, data_dir: str) -> None:
 # --- in the server process ---------------------------------------------------------------
 
 class Session:
-    """The server's handle on the session process: commands and the latest snapshot.
+    """The server's handle on the session process: commands, the latest snapshot, and
+    the supervision that restarts a session that died.
 
     Parameters
     ----------
-    data_dir : where the session's recordings go on shutdown
+    data_dir : where the session's recordings go (its checkpoint, and on shutdown)
     window : seconds of live recording kept (a ring), so a day-long demo stays bounded
+    restart : start a new session process when this one dies
     """
 
-    def __init__(self, data_dir: Path, window: float = 180.0):
-        self.data_dir, self.window = Path(data_dir), window
+    def __init__(self, data_dir: Path, window: float = 180.0, restart: bool = True):
+        self.data_dir, self.window, self.restart = Path(data_dir), window, restart
         self.board = bd.Board.create()
-        ctx = mp.get_context("spawn")
-        self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=session_main, name="flycore-session", daemon=True,
-                                   args=(child, self.board.name, window, str(self.data_dir)))
-        self.process.start()
-        self._lock = threading.Lock()
+        self._ctx = mp.get_context("spawn")
+        self._ids = itertools.count(1)
+        self._pending: dict[int, list] = {}  # request id → [event, reply]
+        self._send_lock = threading.Lock()
+        self._closing = threading.Event()
+        self.state = "alive"  # alive · restarting · stopped (health reads it)
+        self.detail: str | None = None  # why it is not alive
+        self.restarts: list[float] = []  # times of the restarts so far
+        self.recovered: list[str] = []  # recordings kept from sessions that died
+        self.live: tuple[dict, str | None] | None = None  # the scenario as it stands
+        self._recover_checkpoint("an earlier server stopped without saving it")
+        self._spawn()
+        self._supervisor = threading.Thread(target=self._supervise, daemon=True,
+                                            name="flycore-session-supervisor")
+        self._supervisor.start()
 
-    def command(self, op: str, timeout: float = 600.0, **args) -> Any:
-        """Send one command; its result, or CommandError as the session answered it."""
-        with self._lock:
-            if not self.process.is_alive():
-                raise CommandError(503, "the session process has stopped")
+    @property
+    def alive(self) -> bool:
+        return self.state == "alive" and self.process.is_alive()
+
+    def health(self) -> dict:
+        """The session's part of /health: alive, restarting or stopped, and why."""
+        state = self.state if self.state != "alive" or self.process.is_alive() else \
+            "restarting" if self.restart and not self._closing.is_set() else "stopped"
+        detail = self.detail if state != "alive" else None
+        if state != "alive" and detail is None:
+            detail = f"the session process ended (exit code {self.process.exitcode})"
+        return {"session": state, "detail": detail, "restarts": len(self.restarts),
+                "recovered": list(self.recovered)}
+
+    # --- the process and its pipe ----------------------------------------------------
+    def _spawn(self) -> None:
+        self.conn, child = self._ctx.Pipe()
+        self.process = self._ctx.Process(
+            target=session_main, name="flycore-session", daemon=True,
+            args=(child, self.board.name, self.window, str(self.data_dir)))
+        self.process.start()
+        child.close()
+        reader = threading.Thread(target=self._read, args=(self.conn,), daemon=True,
+                                  name="flycore-session-replies")
+        reader.start()
+
+    def _read(self, conn) -> None:
+        """Hand each reply to the request waiting for it; drop late ones (their request
+        gave up). When the pipe ends, every waiting request is answered 503."""
+        while True:
             try:
-                self.conn.send({"op": op, "args": args})
-                if not self.conn.poll(timeout):
-                    raise CommandError(504, f"the session did not answer {op!r} in {timeout} s")
-                reply = self.conn.recv()
+                reply = conn.recv()
             except (EOFError, OSError):
-                raise CommandError(503, "the session process has stopped") from None
-        if not reply["ok"]:
-            raise CommandError(reply["status"], reply["error"], reply.get("field"))
-        return reply["result"]
+                break
+            if reply.live is not None:
+                self.live = reply.live
+            slot = self._pending.pop(reply.id, None)
+            if slot is not None:
+                slot[1] = reply
+                slot[0].set()
+        for rid, slot in list(self._pending.items()):
+            if slot[2] is conn:
+                self._pending.pop(rid, None)
+                slot[0].set()  # no reply: the process has stopped
+
+    def _supervise(self) -> None:
+        while not self._closing.is_set():
+            mpc.wait([self.process.sentinel], timeout=0.5)
+            if self._closing.is_set() or self.process.is_alive():
+                continue
+            code = self.process.exitcode
+            self.detail = f"the session process ended (exit code {code})"
+            print(f"flycore: {self.detail}", file=sys.stderr, flush=True)
+            now = time.time()
+            self.restarts = [t for t in self.restarts if now - t < RESTART_WINDOW]
+            if not self.restart or len(self.restarts) >= MAX_RESTARTS:
+                self.state = "stopped"
+                self.detail += ("" if not self.restart else
+                                f"; not restarted ({MAX_RESTARTS} restarts in "
+                                f"{RESTART_WINDOW:g} s)")
+                return
+            self.state = "restarting"
+            self._closing.wait(RESTART_DELAY)
+            if self._closing.is_set():
+                return
+            self._recover_checkpoint(f"the session process ended (exit code {code})")
+            self.restarts.append(now)
+            self._spawn()
+            if self.live is not None:
+                document, preset = self.live
+                try:
+                    self._send(cm.Load(document=document, preset=preset, note=(
+                        f"restarted after {self.detail}, from the live scenario as it "
+                        "stood (the document loaded and every change since), at t = 0")),
+                        restarting=True)
+                except CommandError as err:
+                    self.state, self.detail = "stopped", f"{self.detail}; the restart " \
+                        f"failed: {err.message}"
+                    print(f"flycore: {self.detail}", file=sys.stderr, flush=True)
+                    return
+            self.state, self.detail = "alive", None
+            print("flycore: the session was restarted", file=sys.stderr, flush=True)
+
+    def _recover_checkpoint(self, why: str) -> None:
+        """Keep the checkpoint of a session that died as a recording of its own."""
+        kept = self.data_dir / "session" / CHECKPOINT
+        if not kept.exists():
+            return
+        out = kept.with_name(time.strftime("recording-%Y%m%d-%H%M%S-recovered.parquet"))
+        os.replace(kept, out)
+        self.recovered.append(str(out))
+        print(f"flycore: {why}; its recording up to the last checkpoint is kept at {out}",
+              file=sys.stderr, flush=True)
+
+    # --- commands ------------------------------------------------------------------------
+    def command(self, op: str | cm.Command, timeout: float | None = None, **args) -> Any:
+        """Send one command (a `commands` model, or its op name and arguments); its
+        result, or CommandError as the session answered it (422 for a bad argument,
+        503 while the session process is down, 504 when it does not answer in time)."""
+        if isinstance(op, str):
+            try:
+                op = cm.build(op, **args)
+            except cm.CommandValueError as err:
+                raise CommandError(422, str(err), err.field) from None
+        return self._send(op, timeout)
+
+    def _send(self, command: cm.Command, timeout: float | None = None,
+              restarting: bool = False) -> Any:
+        if timeout is None:
+            timeout = COMMAND_TIMEOUT + (command.wall if isinstance(command, cm.Advance)
+                                         else 0.0)
+        if not self.process.is_alive() or (self.state != "alive" and not restarting):
+            raise CommandError(503, self.health()["detail"] or
+                               "the session process has stopped")
+        rid = next(self._ids)
+        conn = self.conn
+        slot = [threading.Event(), None, conn]
+        self._pending[rid] = slot
+        try:
+            with self._send_lock:
+                conn.send(cm.Request(rid, command))
+        except (OSError, ValueError, RecursionError) as err:
+            self._pending.pop(rid, None)
+            if isinstance(err, RecursionError):
+                raise CommandError(422, "the request is nested too deeply") from None
+            raise CommandError(503, "the session process has stopped") from None
+        if not slot[0].wait(timeout):
+            self._pending.pop(rid, None)  # its reply, if it ever comes, is dropped
+            raise CommandError(504, f"the session did not answer {command.op!r} in "
+                               f"{timeout:g} s")
+        reply = slot[1]
+        if reply is None:
+            raise CommandError(503, self.health()["detail"] or
+                               "the session process has stopped")
+        if not reply.ok:
+            raise CommandError(reply.status, reply.error, reply.field)
+        return reply.result
 
     def read(self) -> tuple[np.ndarray, dict]:
         """The latest published snapshot (values laid out by board.LAYOUT, meta)."""
         return self.board.read()
 
     def close(self) -> dict | None:
-        """Stop the session process; its live recording is saved under data_dir/session."""
-        saved = None
+        """Stop the session process; its live recording is saved under data_dir/session.
+        Raises CommandError when the save failed (the message says what is kept)."""
+        self._closing.set()
+        saved, error = None, None
         if self.process.is_alive():
             try:
-                saved = self.command("shutdown", timeout=60)
-            except CommandError:
-                pass
+                saved = self._send(cm.Shutdown(), timeout=60)
+            except CommandError as err:
+                error = err
             self.process.join(10)
             if self.process.is_alive():
                 self.process.kill()
                 self.process.join()
+        self._supervisor.join(5)
         self.conn.close()
         self.board.close()
+        if error is not None:
+            raise error
         return saved

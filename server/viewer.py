@@ -469,7 +469,9 @@ class Viewer:
 
     def _sync(self, meta: dict) -> None:
         """Follow a change of the live scenario: redraw the fly and world when their data
-        changed, clear the history on a reset or load, read gains and wind back."""
+        changed, clear the history on a reset or load, read gains and wind back. It is
+        marked done first: a sync that fails is reported once, not retried every tick."""
+        self._seen = (meta["epoch"], meta["revision"])
         doc = self.session.command("scenario")
         self.doc = doc
         self._rebuild(doc)
@@ -484,7 +486,6 @@ class Viewer:
         for s, v in zip(self.wind_sliders, steady, strict=True):
             if abs(s.value - v) > 1e-12:
                 s.value = float(np.clip(v, s.min, s.max))
-        self._seen = (meta["epoch"], meta["revision"])
 
     def _rebuild(self, doc: dict) -> None:
         key = json.dumps({k: doc.get(k) for k in ("morphology", "kinematics", "scene",
