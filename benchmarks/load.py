@@ -128,7 +128,7 @@ def main() -> None:
             httpx.post(f"{url}/sim/start")
             time.sleep(1.0)
             for _ in range(args.repeats):
-                runs.append(load(url, args.seconds, f"ws://127.0.0.1:{vport}"))
+                runs.append(load(url, args.seconds, f"ws://127.0.0.1:{port}/viewer"))  # the relay
         finally:
             proc.terminate()
             proc.wait(60)

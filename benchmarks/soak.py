@@ -69,7 +69,7 @@ def soak(seconds: float = 600.0, viewer: bool = True, warmup: float | None = Non
                 if time.time() > end:
                     raise RuntimeError("flycore serve did not start")
                 time.sleep(0.2)
-            watcher = ViewerClient(f"ws://127.0.0.1:{vport}", stop) if viewer else None
+            watcher = ViewerClient(f"ws://127.0.0.1:{port}/viewer", stop) if viewer else None
             if watcher:
                 watcher.start()
             api.post("/sim/start").raise_for_status()

@@ -33,7 +33,7 @@ from flycore.wind import Gust
 from . import board as bd
 from . import schemas as sc
 from .access import Access
-from .runs import FINISHED, RunManager
+from .runs import FINISHED, CorruptRun, RunManager
 from .session import CommandError, Session, scenario_error
 from .sweeps import SweepManager
 from .viewer_proxy import mount_viewer_proxy
@@ -180,6 +180,10 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     async def _command_error(request: Request, err: CommandError):
         return JSONResponse(status_code=err.status,
                             content={"detail": err.message, "field": err.field})
+
+    @app.exception_handler(CorruptRun)
+    async def _corrupt_run(request: Request, err: CorruptRun):
+        return JSONResponse(status_code=409, content={"detail": str(err), "field": None})
 
     @app.exception_handler(RequestValidationError)
     async def _validation_error(request: Request, err: RequestValidationError):
@@ -398,7 +402,7 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     @headless.get("/runs/{run_id}/scenario")
     def run_scenario(run_id: str) -> dict[str, Any]:
         _run(run_id)
-        return json.loads((runs.root / run_id / "scenario.json").read_text())
+        return runs.scenario(run_id)
 
     @headless.get("/runs/{run_id}/recording")
     def run_recording(run_id: str, format: Literal["csv", "parquet"] = "csv"):
@@ -435,8 +439,7 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
             path = runs.recording(run_id)
         except FileNotFoundError:
             raise CommandError(409, f"run {run_id} has no recording yet") from None
-        document = json.loads((runs.root / run_id / "scenario.json").read_text())
-        return _viser_file(document, path, run_id, speed, fps)
+        return _viser_file(runs.scenario(run_id), path, run_id, speed, fps)
 
     @headless.get("/runs/{run_id}/video.mp4", responses={200: {"content": {"video/mp4": {}}}})
     def run_video(run_id: str,

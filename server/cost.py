@@ -51,7 +51,7 @@ def check_run(scenario) -> None:
         raise CostError(f"{field}: {scenario.duration} s at dt = {scenario.dt} s"
                         + _vision(scenario) + f" is {total:.3g} physics steps' work; a run "
                         f"may take at most {MAX_STEPS:.3g}", field)
-    rows = scenario.duration / scenario.record.interval
+    rows = scenario.duration / _interval(scenario)
     if rows > MAX_ROWS:
         raise CostError(f"record.interval: {scenario.duration} s every "
                         f"{scenario.record.interval} s is {rows:.3g} rows; a run may record "
@@ -66,12 +66,17 @@ def check_live(scenario, window: float) -> None:
         raise CostError(f"{field}: {MAX_ADVANCE:g} s of this scenario (dt = {scenario.dt} s"
                         + _vision(scenario) + f") is {total:.3g} physics steps' work; the live "
                         f"session takes at most {MAX_STEPS:.3g} per {MAX_ADVANCE:g} s", field)
-    rows = window / scenario.record.interval
+    rows = window / _interval(scenario)
     if rows > MAX_ROWS:
         raise CostError(f"record.interval: the live window of {window:g} s every "
                         f"{scenario.record.interval} s is {rows:.3g} rows; the live ring holds "
                         f"at most {MAX_ROWS:.3g} (record less often, or start the server with "
                         "a shorter --window)", "record.interval")
+
+
+def _interval(scenario) -> float:
+    """The recorder's real interval: a row a step at most."""
+    return max(scenario.record.interval, scenario.dt)
 
 
 def _vision(scenario) -> str:

@@ -47,12 +47,15 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
                          token=token, sweeps=sweeps)
         if viewer:
             from .viewer import Viewer
+            from .viewer_proxy import relay_key
 
-            # viser has no token check: with a token it listens on loopback only and
-            # browsers reach it through the API's /viewer relay (server/viewer_proxy.py).
-            view = Viewer(session, host=host if token is None else "127.0.0.1",
-                          port=viewer_port, runs=runs)
-            app.state.viewer_port, app.state.viewer_direct = view.port, token is None
+            # viser checks no Origin, Host or token: it listens on loopback only and
+            # admits only the API's /viewer relay, which does (server/viewer_proxy.py).
+            key = relay_key()
+            view = Viewer(session, port=viewer_port, runs=runs, relay_key=key,
+                          files_dir=data_dir / "files")
+            app.state.viewer_port, app.state.viewer_key = view.port, key
+            app.state.viewer_direct = False
         config = uvicorn.Config(app, host=host, port=port, log_level="warning",
                                 timeout_graceful_shutdown=2)
         server = uvicorn.Server(config)
@@ -60,7 +63,7 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
         # our own make that a no-op, so the cleanup below always runs and exits 0.
         signal.signal(signal.SIGTERM, lambda *_: None)
         signal.signal(signal.SIGINT, lambda *_: None)
-        shown = (view.url if token is None else f"http://{host}:{port}/viewer/") if view else None
+        shown = f"http://{host}:{port}/viewer/" if view else None
         print(f"flycore {scenario.name}: API http://{host}:{port}/ (docs /docs)"
               + (f" · viewer {shown}" if view else " · no viewer"), flush=True)
         if token is not None:

@@ -16,6 +16,7 @@ import json
 import multiprocessing as mp
 import os
 import shutil
+import sys
 import threading
 import time
 import traceback
@@ -29,9 +30,46 @@ FINISHED = {"done", "diverged", "failed", "cancelled"}
 
 
 def _write_json(path: Path, data: dict) -> None:
+    """Atomically and durably: a reader, a crash or a power loss never leaves half a
+    status (temporary file, fsync, rename)."""
+    from flycore.recorder import replace_synced
+
     tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)  # atomic: a reader never sees half a status
+    try:
+        tmp.write_text(json.dumps(data, indent=1))
+        replace_synced(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+class CorruptRun(Exception):
+    """A run folder whose files cannot be read (a crash mid-write, a full disk, a hand
+    edit): reported as such, never a 500."""
+
+
+def read_status(folder: Path) -> dict:
+    """A run's status.json; CorruptRun when it does not parse as a status."""
+    try:
+        status = json.loads((folder / "status.json").read_text())
+    except (OSError, ValueError) as err:
+        raise CorruptRun(f"status.json: {type(err).__name__}: {err}") from None
+    if not (isinstance(status, dict) and status.get("status") in STATUSES
+            and status.get("id") == folder.name):
+        raise CorruptRun("status.json: not the status of this run")
+    return status
+
+
+def corrupt_status(folder: Path, why: str) -> dict:
+    """The status a corrupt run folder is listed with."""
+    try:
+        created = folder.stat().st_mtime
+    except OSError:
+        created = 0.0
+    return {"id": folder.name, "status": "failed", "label": None, "scenario": None,
+            "duration": None, "created": created, "progress": 0.0,
+            "error": f"this run's folder is corrupt and was skipped: {why}",
+            "wall_time": None, "corrupt": True}
 
 
 CHUNK = 0.05  # s of simulated time between two appends to the raw recording
@@ -46,7 +84,7 @@ def run_job(run_dir: str, progress) -> None:
     from flycore.simulation import Simulation
 
     folder = Path(run_dir)
-    status = json.loads((folder / "status.json").read_text())
+    status = read_status(folder)
     started = time.time()
     sim = None
     try:
@@ -75,9 +113,14 @@ def run_job(run_dir: str, progress) -> None:
         if sim is not None:
             from flycore import provenance
 
-            sim.recorder.save(folder / "recording.parquet", provenance=provenance.make(
-                sim.scenario, "server run", run_id=folder.name))
-            (folder / "recording.f64").unlink(missing_ok=True)
+            try:  # atomic (Recorder.save); on failure the raw rows stay for a salvage
+                sim.recorder.save(folder / "recording.parquet", provenance=provenance.make(
+                    sim.scenario, "server run", run_id=folder.name))
+                (folder / "recording.f64").unlink(missing_ok=True)
+            except OSError as err:
+                traceback.print_exc()
+                status.update(status="failed", error=f"the recording could not be saved: "
+                              f"{err}")
             status["rows"] = len(sim.recorder)
             status["t"] = sim.t
         status.update(progress=progress.value, wall_time=time.time() - started,
@@ -106,6 +149,16 @@ def salvage(folder: Path) -> None:
         record = None
     Recorder.from_array(columns, data[:whole].reshape(-1, len(columns))).save(
         folder / "recording.parquet", provenance=record)
+
+
+def _readable(parquet: Path) -> bool:
+    import pyarrow.parquet as pq
+
+    try:
+        pq.read_metadata(parquet)
+    except (OSError, ValueError):
+        return False
+    return True
 
 
 def video_job(run_dir: str, out: str, speed: float, fps: float) -> None:
@@ -156,12 +209,18 @@ class RunManager:
         self._thread.start()
 
     def _recover(self) -> None:
-        """Runs left by an earlier server: queued ones wait again, running ones failed."""
+        """Runs left by an earlier server: queued ones wait again, running ones failed; a
+        corrupt folder is reported and skipped (it is listed as such)."""
         for folder in sorted(self.root.iterdir(), key=lambda p: p.stat().st_mtime):
             path = folder / "status.json"
             if not path.exists():
                 continue
-            status = json.loads(path.read_text())
+            try:
+                status = read_status(folder)
+            except CorruptRun as err:
+                print(f"flycore: skipped the corrupt run folder {folder}: {err}",
+                      file=sys.stderr, flush=True)
+                continue
             if status["status"] == "queued":
                 self._queue.append(status["id"])
             elif status["status"] == "running":
@@ -195,7 +254,10 @@ class RunManager:
         path = folder / "status.json"
         if "/" in run_id or run_id.startswith(".") or not path.exists():
             raise KeyError(run_id)
-        status = json.loads(path.read_text())
+        try:
+            status = read_status(folder)
+        except CorruptRun as err:
+            return corrupt_status(folder, str(err))
         running = self._running.get(run_id)
         if running is not None and status["status"] == "running":
             status["progress"] = running[1].value
@@ -207,14 +269,30 @@ class RunManager:
         ids = [p.name for p in self.root.iterdir() if (p / "status.json").exists()]
         return [self.get(i) for i in sorted(ids, reverse=True)]
 
+    def scenario(self, run_id: str) -> dict:
+        """The document the run ran (CorruptRun when its scenario.json cannot be read)."""
+        self.get(run_id)
+        try:
+            return json.loads((self.root / run_id / "scenario.json").read_text())
+        except (OSError, ValueError) as err:
+            raise CorruptRun(f"run {run_id}'s scenario.json cannot be read: "
+                             f"{type(err).__name__}: {err}") from None
+
     def recording(self, run_id: str) -> Path:
         """The run's Parquet recording — for a run that was killed or crashed, made from
         the rows it had appended (FileNotFoundError while it has none)."""
         status = self.get(run_id)
         folder = self.root / run_id
         path = folder / "recording.parquet"
+        if path.exists() and not _readable(path):  # cut by a crash: the raw rows, if kept
+            if not (folder / "recording.f64").exists():
+                raise CorruptRun(f"run {run_id}'s recording.parquet cannot be read and no "
+                                 "raw rows are kept to rebuild it")
+            path.unlink()
         if not path.exists() and status["status"] in FINISHED:
-            salvage(folder)
+            with self._lock:  # two first downloads salvage once
+                if not path.exists():
+                    salvage(folder)
         if not path.exists():
             raise FileNotFoundError(run_id)
         return path
@@ -279,7 +357,12 @@ class RunManager:
 
     def _start(self, run_id: str) -> None:
         folder = self.root / run_id
-        status = json.loads((folder / "status.json").read_text())
+        try:
+            status = read_status(folder)
+        except CorruptRun as err:
+            print(f"flycore: skipped the corrupt run folder {folder}: {err}", file=sys.stderr,
+                  flush=True)
+            return
         status.update(status="running", started=time.time())
         _write_json(folder / "status.json", status)
         progress = self._ctx.Value("d", 0.0, lock=False)
@@ -296,7 +379,10 @@ class RunManager:
                 process.join()
                 del self._running[run_id]
                 path = self.root / run_id / "status.json"
-                status = json.loads(path.read_text())
+                try:
+                    status = read_status(path.parent)
+                except CorruptRun:
+                    continue
                 if status["status"] == "running":  # the worker died before reporting
                     cause = ("cancelled" if process.exitcode == -15 else
                              f"the worker process ended with exit code {process.exitcode}")
@@ -315,7 +401,10 @@ class RunManager:
             process.terminate()
             process.join(10)
             path = self.root / run_id / "status.json"
-            status = json.loads(path.read_text())
+            try:
+                status = read_status(path.parent)
+            except CorruptRun:
+                continue
             if status["status"] == "running":
                 status.update(status="failed",
                               error="interrupted: the server stopped while it ran")

@@ -10,6 +10,12 @@ snapshot's revision changes, the live gains and wind are read back into the slid
 Setting a GUI value from code runs its callbacks at once in this thread, with no client:
 callbacks ignore events without a client, so a programmatic update is never echoed back
 as a command, and no lock is held while setting values.
+
+viser applies a client's values with no more than a type cast (any dropdown value, any
+slider value, NaN included), so every callback checks its value as the REST endpoint it
+mirrors does — the same request models (`schemas`), the picker's own options — and an
+invalid value becomes a notification and the control is set back, never a command. viser
+listens on loopback and admits only the API's relay (`viewer_proxy.gate_viser`).
 """
 
 from __future__ import annotations
@@ -32,7 +38,9 @@ from flycore.kinematics import MODE_NAMES
 
 from . import board as bd
 from . import scene3d as s3
+from . import schemas as sc
 from .gain_panel import gain_specs, get_path, patch_for
+from .runs import CorruptRun
 from .session import CommandError, Session
 
 POSE_HZ = 40.0  # poses per second (≥ 30)
@@ -45,6 +53,8 @@ TRAIL_POINTS = 400
 EXACT_SPEED = 0.05  # × real time: at or below it the wings are posed exactly
 SPEEDS = ("0.001", "0.01", "0.05", "0.1", "0.25", "0.5", "1", "2", "max")
 REPLAY_SPEEDS = ("0.01", "0.05", "0.1", "0.25", "0.5", "1", "2")
+GUST_KINDS = ("1−cos bump 50 ms", "step")
+GUST_RANGE, TORQUE_RANGE, WIND_RANGE = (0.0, 2.0), (-20.0, 20.0), (-2.0, 2.0)  # m/s, nN·m
 LIVE = "live recording"
 ROOT = "/root"  # the scene's root node (the follow camera moves it)
 
@@ -114,6 +124,15 @@ def _frame_from_snapshot(values: np.ndarray) -> tuple[s3.Frame, dict[str, float]
     return frame, s
 
 
+def _in_range(slider, name: str, lo: float, hi: float) -> float:
+    """A slider's value, refused (ValueError) unless finite and within lo…hi, the range it
+    was built with: viser takes any number from a client, and any range (its props)."""
+    v = float(slider.value)
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise ValueError(f"{name}: {v} is outside {lo:g}…{hi:g}")
+    return v
+
+
 def _fmt(x: float, unit: str = "") -> str:
     return "—" if not math.isfinite(x) else f"{x:.4g}{unit}"
 
@@ -129,13 +148,17 @@ class Viewer:
     """
 
     def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 8080,
-                 runs=None):
+                 runs=None, relay_key: str | None = None, files_dir: Path | None = None):
         import viser
 
-        self.session, self.runs = session, runs
+        from .viewer_proxy import gate_viser
+
+        self.session, self.runs, self.files_dir = session, runs, files_dir
         with contextlib.redirect_stdout(io.StringIO()):  # viser's banner: ours names it
             self.server = viser.ViserServer(host=host, port=port, label="flycore",
                                             verbose=False)
+        if relay_key is not None:  # only the API's /viewer relay gets in
+            gate_viser(self.server, relay_key)
         self.port = self.server.get_port()  # the requested one, or the next free one
         self.url = f"http://{host}:{self.port}/"
         self.server.scene.set_up_direction("+z")
@@ -191,8 +214,7 @@ class Viewer:
 
     def _build_sim_controls(self) -> None:
         gui = self.server.gui
-        names = sorted(scn.preset_paths())
-        self.preset = gui.add_dropdown("Preset", tuple(names), initial_value="hover")
+        self.preset = gui.add_dropdown("Preset", self._scenario_names(), initial_value="hover")
         self.preset.on_update(self._on_preset)
         self.b_start = gui.add_button("Start", color="green")
         self.b_pause = gui.add_button("Pause")
@@ -209,22 +231,20 @@ class Viewer:
     def _build_perturbations(self) -> None:
         gui = self.server.gui
         with gui.add_folder("Gusts (world frame, relative to the heading)"):
-            self.gust_amp = gui.add_slider("Amplitude (m/s)", 0.0, 2.0, 0.05, 0.3)
-            self.gust_kind = gui.add_dropdown("Shape", ("1−cos bump 50 ms", "step"),
-                                              initial_value="1−cos bump 50 ms")
+            self.gust_amp = gui.add_slider("Amplitude (m/s)", *GUST_RANGE, 0.05, 0.3)
+            self.gust_kind = gui.add_dropdown("Shape", GUST_KINDS, initial_value=GUST_KINDS[0])
             for name in ("lateral", "frontal", "vertical"):
                 b = gui.add_button(f"{name.capitalize()} gust")
                 b.on_click(lambda e, n=name: self._on_gust(e, n))
             b = gui.add_button("Clear gusts")
             b.on_click(lambda e: self._command(e, "delete_gust"))
         with gui.add_folder("Torque pulse (5 ms, like a magnetic pulse)"):
-            self.torque = gui.add_slider("Torque (nN·m)", -20.0, 20.0, 0.5, 5.0)
+            self.torque = gui.add_slider("Torque (nN·m)", *TORQUE_RANGE, 0.5, 5.0)
             for axis in ("pitch", "roll", "yaw"):
                 b = gui.add_button(f"{axis.capitalize()} pulse")
-                b.on_click(lambda e, a=axis: self._command(
-                    e, "perturb", axis=a, torque=self.torque.value * 1e-9, duration=5e-3))
+                b.on_click(lambda e, a=axis: self._on_perturb(e, a))
         with gui.add_folder("Steady wind (m/s, world)"):
-            self.wind_sliders = [gui.add_slider(a, -2.0, 2.0, 0.01, 0.0) for a in "xyz"]
+            self.wind_sliders = [gui.add_slider(a, *WIND_RANGE, 0.01, 0.0) for a in "xyz"]
             for s in self.wind_sliders:
                 s.on_update(self._on_wind)
 
@@ -256,6 +276,7 @@ class Viewer:
         self.b_play.on_click(self._on_play)
         self.replay_speed = gui.add_dropdown("Replay speed (×)", REPLAY_SPEEDS,
                                              initial_value="0.05")
+        self.replay_speed.on_update(self._on_replay_speed)
         self.b_live = gui.add_button("Back to live", disabled=True)
         self.b_live.on_click(self._on_close_replay)
         self.replay_note = gui.add_markdown("")
@@ -275,15 +296,62 @@ class Viewer:
             self._notify(event, f"{op} refused", err.message)
             return None
 
+    def _refuse(self, event, title: str, err: Exception, handle=None, value=None) -> None:
+        """A client's invalid value: a notification, and the control set back."""
+        text = err.message if isinstance(err, CommandError) else str(err)
+        self._notify(event, f"{title} refused", text)
+        if handle is not None:
+            handle.value = value  # no client: not echoed back as a command
+
+    def _scenario_names(self) -> tuple[str, ...]:
+        """What the Preset picker offers: the presets GET /presets lists, then the scenario
+        files uploaded to the server (PUT /files)."""
+        names = sorted(scn.preset_paths())
+        if self.files_dir is not None and self.files_dir.is_dir():
+            names += sorted(p.name for p in self.files_dir.iterdir() if p.is_file()
+                            and p.suffix in (".yaml", ".yml", ".json")
+                            and sc.FILE_NAME.fullmatch(p.name))
+        return tuple(names)
+
+    def _scenario_for(self, name: str) -> tuple[dict, str | None]:
+        """The validated, path-checked document the picker's `name` loads, and its preset
+        name: through the API's own intake (POST /scenario's), so the viewer can load
+        nothing the API would refuse. Raises CommandError."""
+        from .api import build_document
+
+        if name in scn.preset_paths():
+            return build_document(sc.ScenarioRequest(preset=name), self._files()), name
+        path = self._files() / name
+        if not (sc.FILE_NAME.fullmatch(name) and path.suffix in (".yaml", ".yml", ".json")
+                and path.is_file() and not path.is_symlink()
+                and path.stat().st_size <= sc.MAX_FILE):
+            raise CommandError(422, f"preset: {name!r} is neither a preset nor a scenario "
+                               "file uploaded to the server", "preset")
+        try:
+            raw = scn.read(path, name)
+        except scn.ScenarioError as err:
+            raise CommandError(422, str(err), "preset") from None
+        if not isinstance(raw, dict):
+            raise CommandError(422, f"preset: {name} holds no scenario document", "preset")
+        return build_document(sc.ScenarioRequest(scenario=raw), self._files()), None
+
+    def _files(self) -> Path:
+        return self.files_dir if self.files_dir is not None else Path("/nonexistent")
+
     def _on_preset(self, event) -> None:
         if event.client is None:
             return
+        name = self.preset.value
         try:
-            doc = scn.load(self.preset.value).model_dump(mode="json")
-        except scn.ScenarioError as err:
-            self._notify(event, "preset", str(err))
+            if not isinstance(name, str) or name not in self._scenario_names():
+                raise CommandError(422, f"preset: {name!r} is not one of the picker's "
+                                   "scenarios", "preset")
+            doc, preset = self._scenario_for(name)
+        except (CommandError, ValueError) as err:
+            values, meta = self.session.read()
+            self._refuse(event, "preset", err, self.preset, meta.get("preset") or "hover")
             return
-        self._command(event, "load", document=doc, preset=self.preset.value)
+        self._command(event, "load", document=doc, preset=preset)
 
     def _on_step(self, event) -> None:
         values, meta = self.session.read()
@@ -291,33 +359,82 @@ class Viewer:
         self._command(event, "advance", duration=1.0 / f)
 
     def _on_speed(self, event) -> None:
+        if event.client is None:
+            return
         v = self.speed.value
-        self._command(event, "speed", speed=None if v == "max" else float(v))
+        try:  # PUT /sim/speed's own check, after the picker's options
+            if v not in SPEEDS:
+                raise ValueError(f"speed: {v!r} is not one of {', '.join(SPEEDS)}")
+            req = sc.SpeedRequest(speed=v if v == "max" else float(v))
+        except ValueError as err:
+            values, _ = self.session.read()
+            now = float(bd.field(values, "speed")[0])
+            self._refuse(event, "speed", err, self.speed, "max" if now < 0 else f"{now:g}")
+            return
+        self._command(event, "speed", speed=None if req.speed == "max" else req.speed)
 
     def _on_gust(self, event, name: str) -> None:
+        from pydantic import TypeAdapter
+
+        from flycore.wind import Gust
+
+        if event.client is None:
+            return
         values, _ = self.session.read()
         yaw = bd.signals(values).get("yaw", 0.0)
         yaw = 0.0 if not math.isfinite(yaw) else yaw
-        a = float(self.gust_amp.value)
-        heading = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-        left = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
-        velocity = {"lateral": a * left, "frontal": -a * heading,
-                    "vertical": np.array([0.0, 0.0, a])}[name]
-        if self.gust_kind.value == "step":
-            gust = {"kind": "step", "velocity": velocity.tolist()}
-        else:
-            gust = {"kind": "one_minus_cosine", "shape": "bump", "duration": 0.05,
-                    "velocity": velocity.tolist()}
+        try:
+            a = _in_range(self.gust_amp, "gust amplitude", *GUST_RANGE)
+            if self.gust_kind.value not in GUST_KINDS:
+                raise ValueError(f"gust shape {self.gust_kind.value!r} is not one of "
+                                 f"{', '.join(GUST_KINDS)}")
+            heading = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+            left = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+            velocity = {"lateral": a * left, "frontal": -a * heading,
+                        "vertical": np.array([0.0, 0.0, a])}[name]
+            if self.gust_kind.value == "step":
+                gust = {"kind": "step", "velocity": velocity.tolist()}
+            else:
+                gust = {"kind": "one_minus_cosine", "shape": "bump", "duration": 0.05,
+                        "velocity": velocity.tolist()}
+            TypeAdapter(Gust).validate_python(gust)  # POST /gusts's model
+        except ValueError as err:
+            self._refuse(event, "gust", err)
+            return
         self._command(event, "add_gust", gust=gust)
 
+    def _on_perturb(self, event, axis: str) -> None:
+        if event.client is None:
+            return
+        try:  # POST /perturbations's model
+            req = sc.PerturbationRequest(axis=axis, duration=5e-3, torque=_in_range(
+                self.torque, "torque", *TORQUE_RANGE) * 1e-9)
+        except ValueError as err:
+            self._refuse(event, "pulse", err)
+            return
+        self._command(event, "perturb", axis=req.axis, torque=req.torque,
+                      duration=req.duration)
+
     def _on_wind(self, event) -> None:
-        self._command(event, "set_wind", steady=[float(s.value) for s in self.wind_sliders])
+        if event.client is None:
+            return
+        try:  # PUT /wind's model
+            req = sc.WindRequest(steady=[_in_range(s, f"wind {s.label}", *WIND_RANGE)
+                                         for s in self.wind_sliders])
+        except ValueError as err:
+            self._refuse(event, "wind", err)
+            self._seen = None  # read the session's wind back into the sliders
+            return
+        self._command(event, "set_wind", steady=list(req.steady))
 
     def _on_gain(self, event, path: str) -> None:
         if event.client is None:
             return
-        handle = self._gain_handles[path]
+        handle = self._gain_handles.get(path)
+        if handle is None:
+            return
         value = bool(handle.value) if isinstance(handle.value, bool) else float(handle.value)
+        # PATCH /gains's check: the session validates the merged controller section whole
         if self._command(event, "patch_gains", patch=patch_for(path, value)) is None:
             self._seen = None  # refused: read the session's value back into the slider
 
@@ -339,10 +456,24 @@ class Viewer:
     def _on_open_replay(self, event) -> None:
         if event.client is None:
             return
+        source = self.replay_source.value
         try:
-            self.open_replay(self.replay_source.value)
-        except (CommandError, ValueError, FileNotFoundError, KeyError) as err:
-            self._notify(event, "replay", str(err))
+            if not self._replayable(source):  # (a client may set the options too)
+                raise ValueError(f"{source!r} is neither the live recording nor a finished "
+                                 "run (GET /runs)")
+            self.open_replay(source)
+        except (CommandError, ValueError, OSError, KeyError, CorruptRun) as err:
+            self._refuse(event, "replay", err, self.replay_source, LIVE)
+
+    def _replayable(self, source: str) -> bool:
+        if source == LIVE:
+            return True
+        if self.runs is None or not sc.FILE_NAME.fullmatch(source):
+            return False
+        try:
+            return self.runs.get(source)["status"] in ("done", "diverged")
+        except KeyError:
+            return False
 
     def open_replay(self, source: str) -> None:
         """Show a recording instead of the live session: `LIVE` or a run id."""
@@ -357,8 +488,7 @@ class Viewer:
                 self.session.command("recording", path=str(path))
                 cols = read_recording(path)
         else:
-            folder = self.runs.root / source
-            doc = json.loads((folder / "scenario.json").read_text())
+            doc = self.runs.scenario(source)
             cols = read_recording(self.runs.recording(source))
         replay = Replay(scn.validate(doc), cols, source)
         self._replay_playing = False
@@ -377,7 +507,18 @@ class Viewer:
 
     def _on_timeline(self, event) -> None:
         if event.client is not None and self.replay is not None:
-            self._replay_t = float(self.timeline.value)
+            t = float(self.timeline.value)
+            if not math.isfinite(t):
+                self._refuse(event, "time", ValueError(f"time: {t} is not a number"),
+                             self.timeline, self._replay_t)
+                return
+            self._replay_t = float(np.clip(t, self.replay.start, self.replay.end))
+
+    def _on_replay_speed(self, event) -> None:
+        if event.client is not None and self.replay_speed.value not in REPLAY_SPEEDS:
+            self._refuse(event, "replay speed", ValueError(
+                f"replay speed: {self.replay_speed.value!r} is not one of "
+                f"{', '.join(REPLAY_SPEEDS)}"), self.replay_speed, "0.05")
 
     def _on_play(self, event) -> None:
         if event.client is not None and self.replay is not None:

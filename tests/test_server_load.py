@@ -24,7 +24,7 @@ def test_every_request_is_served_under_load_and_a_stalled_stream_holds_nothing(s
     server.api.put("/sim/speed", json={"speed": "max"})
     server.api.post("/sim/start")
     time.sleep(1.0)
-    r = load(server.url, seconds=5.0, viewer_url=f"ws://127.0.0.1:{server.viewer_port}")
+    r = load(server.url, seconds=5.0, viewer_url=f"ws://127.0.0.1:{server.port}/viewer")
     server.api.post("/sim/pause")
     print(f"{r['requests']} requests, {len(r['failures'])} failures, /state p50 "
           f"{r['state_p50_ms']:.1f} ms, p99 {r['state_p99_ms']:.1f} ms; SSE events "
