@@ -529,10 +529,9 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
 
     @meta.get("/viewer")
     def viewer() -> dict[str, Any]:
-        """Where the 3-D viewer is: `path` on this server (relayed, behind the token), and
-        `port`, viser's own port on this host when it is open to the clients (loopback
-        only: with an access token viser listens on loopback and only `path` reaches it);
-        both null without a viewer."""
+        """Where the 3-D viewer is: `path` on this server (relayed, behind the API's
+        checks), null without a viewer; `port` (viser's own) is null: viser listens on
+        loopback and admits only the relay (SECURITY.md, F3)."""
         port = getattr(app.state, "viewer_port", None)
         direct = port is not None and getattr(app.state, "viewer_direct", True)
         return {"port": port if direct else None, "path": "/viewer/" if port else None}
