@@ -3,7 +3,13 @@ docs/sensors.md), asserted at the precision it is stated with: a value written w
 decimals must round to it. The runs are shared with tests/test_closed_loop.py through
 tests/conftest.py, so each preset is flown once per session.
 
-A change that moves one of these numbers must change the docs in the same commit."""
+A change that moves one of these numbers must change the docs in the same commit.
+
+Figures of a loop with vision in it (`tunnel`, `tunnel_visual_speed`) are stated to the
+precision that holds across machines (docs/conventions.md, "Reproducibility"): the eye's
+fastmath kernels and BLAS products differ in their last bits by CPU, and the visual loop
+carries that into the third digit within seconds. Those are asserted with `across_machines`
+and against the acceptance bound they stand for."""
 
 import numpy as np
 import pytest
@@ -18,6 +24,13 @@ from flycore.scenario import load
 def stated(value: float, decimals: int) -> dict:
     """pytest.approx arguments for a figure written with `decimals` decimals."""
     return {"expected": value, "abs": 0.5 * 10.0**-decimals + 1e-12}
+
+
+def across_machines(value: float, decimals: int) -> dict:
+    """pytest.approx arguments for a figure of a visual closed loop written with `decimals`
+    decimals: it rounds to the written value on one machine and the machines we tried
+    (docs/conventions.md) differ by less than half a unit more, so within one unit."""
+    return {"expected": value, "abs": 10.0**-decimals + 1e-12}
 
 
 def max_distance(r) -> float:
@@ -193,7 +206,8 @@ def test_tunnel_flight_figures():  # Fig. 13
     assert y_max * 1e3 == pytest.approx(**stated(12.7, 1))
     assert r_sigma == pytest.approx(**stated(0.96, 2))
     assert r_p == pytest.approx(**stated(0.95, 2))
-    assert y_late * 1e3 == pytest.approx(**stated(2.95, 2))
+    assert y_late <= 5e-3 and z_late <= 1e-3  # issue 10's targets: centred, altitude held
+    assert y_late * 1e3 == pytest.approx(**across_machines(3.0, 1))  # 2.93–3.01 measured
     assert z_late * 1e3 == pytest.approx(**stated(0.05, 2))
 
 
@@ -205,11 +219,13 @@ def test_tunnel_on_the_visual_speed_estimate_figures():
     print(f"{travelled:.4f} m in {r['t'][-1]:.1f} s, max |y| {y_max * 1e3:.2f} mm; last 0.5 s "
           f"{r['vx'][late].mean():.4f} m/s, estimate {est.mean():.4f} ± {est.std():.4f}")
     assert r["t"][-1] == pytest.approx(2.5)
-    assert travelled == pytest.approx(**stated(0.505, 3))
-    assert y_max * 1e3 == pytest.approx(**stated(12.0, 1))
-    assert r["vx"][late].mean() == pytest.approx(**stated(0.219, 3))
-    assert est.mean() == pytest.approx(**stated(0.208, 3))
-    assert est.std() == pytest.approx(**stated(0.027, 3))
+    # Across machines (docs/conventions.md): 0.505–0.507 m, 0.219–0.222 m/s, estimate
+    # 0.2066–0.2079 m/s with a standard deviation of 0.022–0.027 m/s.
+    assert travelled == pytest.approx(**across_machines(0.51, 2))
+    assert y_max * 1e3 == pytest.approx(**stated(12.0, 1))  # the start, 12 mm off the mid-line
+    assert r["vx"][late].mean() == pytest.approx(**across_machines(0.22, 2))
+    assert est.mean() == pytest.approx(**across_machines(0.21, 2))
+    assert est.std() == pytest.approx(0.025, abs=0.005)
 
 
 def yaw_torque_per_yaw_mode(delta: float) -> float:
@@ -285,19 +301,31 @@ PITCH_SWING = {("hover", 0.5): 0.10, ("hover_halteres", 0.5): 0.39, ("hover_pape
                ("vertical_velocity_step_paper", 0.5): 0.3, ("altitude_hold", 0.5): 0.285,
                ("vertical_velocity_step", 0.5): 0.21, ("lateral_step", 0.5): 0.25,
                ("forward_step", 1.0): 0.18, ("gust_rejection", 0.5): 4.75,
-               ("gust_rejection", 1.5): 0.095, ("tunnel", 0.5): 0.33,
-               ("tunnel_visual_speed", 0.5): 0.88}
+               ("gust_rejection", 1.5): 0.095}
+# The visual loops' swings, stated to one digit: 0.327–0.359° and 0.880–0.962° measured
+# across machines (docs/conventions.md).
+PITCH_SWING_VISUAL = {"tunnel": 0.3, "tunnel_visual_speed": 0.9}
 HEADING_RATE = {"gust_rejection": -0.1, "lateral_step": 0.4, "hover": 0.0, "hover_paper": 0.0}
+
+
+def pitch_swing(name: str, after: float) -> float:
+    """Wingbeat-averaged pitch swing of a preset's run after `after` s, degrees peak to peak."""
+    f, r = preset_run(name)
+    t = r["t"]
+    sel = (t > after) & (t < t[-1] - 0.01)
+    got = np.degrees(np.ptp(wingbeat_average(t, r["pitch"], f)[sel]))
+    print(f"{name}: wingbeat-averaged pitch swings {got:.3f}° peak to peak after {after} s")
+    return got
 
 
 def test_pitch_swing_and_heading_rate_figures():
     for (name, after), swing in PITCH_SWING.items():
-        f, r = preset_run(name)
-        t = r["t"]
-        sel = (t > after) & (t < t[-1] - 0.01)
-        got = np.degrees(np.ptp(wingbeat_average(t, r["pitch"], f)[sel]))
-        print(f"{name}: wingbeat-averaged pitch swings {got:.3f}° peak to peak after {after} s")
+        got = pitch_swing(name, after)
         assert got == pytest.approx(**stated(swing, len(str(swing).split(".")[1])))
+    for name, swing in PITCH_SWING_VISUAL.items():
+        got = pitch_swing(name, 0.5)
+        assert got < 1.0  # issue 10's target: 0.5° amplitude
+        assert got == pytest.approx(**across_machines(swing, 1))
     for name, rate in HEADING_RATE.items():
         _, r = preset_run(name)
         t = r["t"]
