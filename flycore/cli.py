@@ -501,7 +501,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="override a scenario field, value parsed as YAML (repeatable)")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on")
     p.add_argument("--port", type=int, default=8000, help="REST API and front page port")
-    p.add_argument("--viewer-port", type=int, default=8080, help="viser viewer port")
+    p.add_argument("--viewer-port", type=int, default=8080,
+                   help="viser's own port, on loopback (browsers use /viewer/ on --port)")
     p.add_argument("--no-viewer", action="store_true", help="serve the API only")
     p.add_argument("--data-dir", type=Path, default=Path("flycore-data"),
                    help="headless runs, uploads and saved live recordings")

@@ -98,6 +98,7 @@ class SessionLoop:
         self.note: str | None = None
         self._checkpoint_at, self._checkpoint_rows = time.perf_counter(), 0
         self._checkpoint_failed = False
+        self._checkpointing: threading.Thread | None = None
         self.preset: str | None = None
         self.gust_ids: list[int] = []
         self.next_gust = 1
@@ -404,31 +405,47 @@ class SessionLoop:
     def maybe_checkpoint(self) -> None:
         """Every CHECKPOINT_PERIOD of wall time, if rows were recorded since the last one,
         save the live recording to data_dir/session/checkpoint.parquet (atomically: a
-        crash leaves the previous checkpoint whole). A failure is printed once and the
+        crash leaves the previous checkpoint whole). The rows are copied here and written
+        by a thread (encoding a full ring takes seconds on a busy machine; the copy
+        ≈ 0.1 s), so the pacing does not stall. A failure is printed once and the
         session goes on; the last good checkpoint stays."""
         now = time.perf_counter()
         if self.sim is None or now - self._checkpoint_at < CHECKPOINT_PERIOD:
+            return
+        if self._checkpointing is not None and self._checkpointing.is_alive():
             return
         self._checkpoint_at = now
         rows = self.sim.recorder._n
         if rows == self._checkpoint_rows:
             return
+        self._checkpoint_rows = rows
+        self._checkpointing = threading.Thread(
+            target=self._write_checkpoint, name="flycore-checkpoint", daemon=True,
+            args=(list(self.sim.columns), self.sim.recorder.array(), self.op_provenance()))
+        self._checkpointing.start()
+
+    def _write_checkpoint(self, columns: list[str], data: np.ndarray, record: dict) -> None:
+        from flycore.recorder import Recorder
+
         out = self.data_dir / "session" / CHECKPOINT
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
-            self.op_recording(str(out))
+            Recorder.from_array(columns, data).save(out, provenance=record)
         except OSError as err:
             if not self._checkpoint_failed:
                 print(f"flycore session: the checkpoint {out} failed: {err}", file=sys.stderr,
                       flush=True)
             self._checkpoint_failed = True
+            self._checkpoint_rows = -1  # try again at the next period
             return
-        self._checkpoint_rows, self._checkpoint_failed = rows, False
+        self._checkpoint_failed = False
 
     def op_shutdown(self) -> dict | None:
         """Save the live recording (atomically) and stop; the checkpoint is then removed.
         A save that fails answers 507 and leaves the last checkpoint in place."""
         self.quit = True
+        if self._checkpointing is not None:
+            self._checkpointing.join()
         if self.sim is None:
             return None
         folder = self.data_dir / "session"
