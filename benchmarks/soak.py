@@ -50,8 +50,10 @@ def soak(seconds: float = 600.0, viewer: bool = True, warmup: float | None = Non
     warmup = min(30.0, seconds / 4) if warmup is None else warmup
     port, vport = _free_port(), _free_port()
     with tempfile.TemporaryDirectory() as data:
+        # The live ring is allocated as rows come (SECURITY.md, F11): a 2 s window fills
+        # during the warm-up, so memory after it is the steady state unless something leaks.
         args = [sys.executable, "-m", "flycore", "serve", "hover", "--port", str(port),
-                "--viewer-port", str(vport), "--data-dir", data]
+                "--viewer-port", str(vport), "--data-dir", data, "--window", "2"]
         if not viewer:
             args.append("--no-viewer")
         proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -111,7 +111,8 @@ class Recorder:
         if since is not None:
             data = data[data[:, self.index["t"]] >= since]
         columns = self.kept_columns(data)
-        a = data[:, [self.index[c] for c in columns]] + 0.0  # −0.0 + 0.0 = 0.0
+        a = data[:, [self.index[c] for c in columns]]  # a copy (fancy indexing)
+        a += 0.0  # −0.0 + 0.0 = 0.0, in place: a full live ring is ~100 MB a copy
         # Written whole under a temporary name, synced, then renamed: a crash or a full
         # disk leaves the old file (or none), never half a recording.
         part = path.with_name(f".{path.stem}.part{path.suffix}")
