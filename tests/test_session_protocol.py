@@ -80,6 +80,15 @@ def test_a_late_reply_never_answers_the_next_command(tmp_path):
         assert s.command("wind") == {"steady": [0.0, 0.0, 0.0]}
         s.command("pause")  # ends the advance
         assert s.command("scenario")["name"] == "t"
+        for stop in ("reset", "load"):  # so do a reset and a load
+            with pytest.raises(CommandError) as err:  # (409 if one were still going)
+                s.command("advance", duration=2.0, timeout=0.5)
+            assert err.value.status == 504
+            args = {"document": {"name": "u", "tethered": True, "dt": 1e-5}} \
+                if stop == "load" else {}
+            s.command(stop, **args)
+            assert s.read()[1]["status"] == "paused"
+        assert s.command("scenario")["name"] == "u"
     finally:
         s.close()
 
