@@ -347,6 +347,9 @@ class _Loop:
         cfg = scenario.controller
         if cfg is None:
             raise ValueError("the scenario has no controller to analyse")
+        # A gain schedule is analysed frozen at the model's speed (the gains it flies
+        # with there), as gain-scheduled loops are.
+        cfg = cfg.at_speed(lp.forward_speed)
         if cfg.tunnel.enabled or cfg.sensing.velocity != "ideal":
             raise ValueError("visual estimates (tunnel, velocity: visual) are not modelled "
                              "by the linear analysis")
@@ -848,8 +851,11 @@ def report(scenario: Scenario, lp: LinearPlant | None = None) -> str:
     and the closed-loop modes and loop margins of the scenario's controller."""
     lp = lp if lp is not None else linearize(scenario)
     about = (f"forward flight at {lp.forward_speed:g} m/s" if lp.forward_speed else "hover")
+    scheduled = scenario.controller is not None and scenario.controller.schedule is not None
     lines = [f"scenario {scenario.name}: linear model about {about} at body angle "
-             f"{math.degrees(lp.body_angle):.1f}°, {lp.frequency:g} Hz",
+             f"{math.degrees(lp.body_angle):.1f}°, {lp.frequency:g} Hz"
+             + (f"; the gain schedule's gains at {lp.forward_speed:g} m/s" if scheduled
+                else ""),
              "trim: " + ", ".join(f"{n} {v:+.4g}" for n, v in zip(MODE_NAMES, lp.trim,
                                                                   strict=True)),
              "open-loop modes (1/s):"]
@@ -908,6 +914,25 @@ def report(scenario: Scenario, lp: LinearPlant | None = None) -> str:
     return "\n".join(lines)
 
 
+def schedule_report(scenario: Scenario) -> str:
+    """`flycore analyse --schedule`: at each speed of ``controller.schedule`` the trimmed
+    body angle and the least damping ratio of the closed loop with the gains there."""
+    lines = [f"scenario {scenario.name}: gain schedule, the closed loop frozen at each speed",
+             "  speed (m/s)  body angle (°)  minimum ζ  least-damped mode"]
+    for v in scenario.controller.schedule.speeds:
+        lp = linearize(scenario, forward_speed=v)
+        if uses_coriolis_estimates(scenario):
+            lp.feedthrough = haltere_feedthrough(scenario, lp)
+        lam = closed_loop(lp, scenario).eigenvalues
+        lam = lam[np.abs(lam) > 1e-6]
+        worst = lam[np.argmin(-lam.real / np.abs(lam))]
+        zeta = float(-worst.real / abs(worst))
+        lines.append(f"  {v:11.2f}  {math.degrees(lp.body_angle):14.1f}  {zeta:9.3f}  "
+                     f"{worst.real:+.1f} ± {abs(worst.imag):.1f}i /s"
+                     + ("" if zeta >= 0.5 else "  (below the 0.5 target)"))
+    return "\n".join(lines)
+
+
 def _set_gain(scenario: Scenario, key: str, value: float) -> None:
     block, name = key.split(".")
     setattr(getattr(scenario.controller, block), name, float(value))
@@ -954,6 +979,11 @@ def choose_gains(lp: LinearPlant | Sequence[LinearPlant], scenario: Scenario,
     from scipy.optimize import minimize
 
     plants = [lp] if isinstance(lp, LinearPlant) else list(lp)
+    schedule = scenario.controller.schedule
+    if schedule is not None and set(keys) & set(schedule.gains):
+        raise ValueError("choose_gains tunes the sections' own gains, which the schedule "
+                         "overrides for " + ", ".join(sorted(set(keys) & set(schedule.gains)))
+                         + ": set controller.schedule to None first")
     x0 = np.array([getattr(getattr(scenario.controller, k.split(".")[0]), k.split(".")[1])
                    for k in keys], dtype=float)
     if np.any(x0 == 0.0):

@@ -292,6 +292,14 @@ def cmd_analyse(args) -> int:
     from flycore import analysis
 
     scenario = _load(args)
+    if args.schedule:
+        schedule = scenario.controller.schedule if scenario.controller else None
+        if schedule is None:
+            print(f"error: scenario {scenario.name} has no controller.schedule",
+                  file=sys.stderr)
+            return 2
+        print(analysis.schedule_report(scenario))
+        return 0
     lp = analysis.linearize(scenario, forward_speed=args.forward_speed)
     if analysis.uses_coriolis_estimates(scenario):
         lp.feedthrough = analysis.haltere_feedthrough(scenario, lp)
@@ -585,6 +593,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--forward-speed", type=float, default=0.0, metavar="M_PER_S",
                    help="linearise about steady forward flight at this speed (m/s; body "
                         "angle trimmed) instead of hover")
+    p.add_argument("--schedule", action="store_true",
+                   help="analyse the closed loop at each speed of controller.schedule: "
+                        "trimmed body angle and least damping ratio per speed")
     p.set_defaults(func=cmd_analyse)
 
     args = parser.parse_args(argv)

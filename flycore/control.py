@@ -22,7 +22,7 @@ import math
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from flycore.kinematics import ModeCommands
 from flycore.signals import bounded, evaluate
@@ -245,6 +245,69 @@ class Sensing(_Config):
                                 description="rad/s of yaw-rate estimate per m/s sideslip")
 
 
+# The sections and fields a gain schedule may set: the laws' gains (not set-points,
+# switches or structure) and the sensing corrections measured about an operating point.
+SCHEDULABLE = {
+    "angular_rate": (AngularRateConfig, ("gain_", "integral_", "derivative_")),
+    "forward_velocity": (VelocityConfig, ("gain_",)),
+    "lateral_velocity": (VelocityConfig, ("gain_",)),
+    "vertical_velocity": (VerticalVelocityConfig, ("gain_",)),
+    "altitude": (AltitudeConfig, ("gain_",)),
+    "sensing": (Sensing, ("sideslip_",)),
+}
+MAX_SCHEDULE_POINTS = 16
+
+
+class GainSchedule(_Config):
+    """Gains scheduled by the forward airspeed (docs/control.md, "The flight envelope").
+
+    ``speeds`` (m/s, increasing) and, for each scheduled field (``section.name``, e.g.
+    ``forward_velocity.gain_p``), its value at each speed. Between speeds the gains are
+    interpolated linearly; outside, the end values hold. The scheduling variable is the
+    forward-velocity estimate (in still air the forward airspeed), low-passed with
+    ``time_constant`` so the gains move on the time scale of the flight speed, not of the
+    loops they tune. A scheduled field overrides the section's own value.
+    """
+
+    speeds: list[float] = Field(min_length=1, max_length=MAX_SCHEDULE_POINTS)
+    gains: dict[str, list[float]] = Field(min_length=1, max_length=64)
+    time_constant: float = Field(0.02, gt=0, le=10.0, allow_inf_nan=False, description="s")
+
+    @model_validator(mode="after")
+    def _check(self) -> GainSchedule:
+        if any(not -2.0 <= v <= 2.0 or not math.isfinite(v) for v in self.speeds):
+            raise ValueError("speeds must lie in [-2, 2] m/s")
+        if any(b <= a for a, b in zip(self.speeds, self.speeds[1:], strict=False)):
+            raise ValueError("speeds must increase")
+        for key, values in self.gains.items():
+            section, _, name = key.partition(".")
+            model, prefixes = SCHEDULABLE.get(section, (None, ()))
+            if model is None or not name.startswith(prefixes) or name not in model.model_fields:
+                raise ValueError(f"gains: {key!r} is not a schedulable field (section.name: "
+                                 "a gain of " + ", ".join(SCHEDULABLE) + ")")
+            if len(values) != len(self.speeds):
+                raise ValueError(f"gains.{key}: {len(values)} values for "
+                                 f"{len(self.speeds)} speeds")
+            for speed, value in zip(self.speeds, values, strict=True):
+                try:  # the field's own range
+                    model(**{name: value})
+                except ValidationError as err:
+                    raise ValueError(f"gains.{key} at {speed:g} m/s: "
+                                     f"{err.errors()[0]['msg']}") from None
+        return self
+
+    def at(self, speed: float) -> dict[str, float]:
+        """{section.name: value} at ``speed`` (m/s), interpolated."""
+        s = self.speeds
+        if speed <= s[0] or len(s) == 1:
+            return {k: v[0] for k, v in self.gains.items()}
+        if speed >= s[-1]:
+            return {k: v[-1] for k, v in self.gains.items()}
+        i = next(i for i in range(1, len(s)) if speed < s[i])
+        w = (speed - s[i - 1]) / (s[i] - s[i - 1])
+        return {k: v[i - 1] + w * (v[i] - v[i - 1]) for k, v in self.gains.items()}
+
+
 class ControllerConfig(_Config):
     rate: float = Field(1000.0, gt=0, le=1e5, description="control updates per second (Hz)")
     sensing: Sensing = Field(default_factory=Sensing)
@@ -254,6 +317,18 @@ class ControllerConfig(_Config):
     vertical_velocity: VerticalVelocityConfig = Field(default_factory=VerticalVelocityConfig)
     altitude: AltitudeConfig = Field(default_factory=AltitudeConfig)
     tunnel: TunnelConfig = Field(default_factory=TunnelConfig)
+    schedule: GainSchedule | None = Field(
+        None, description="gains scheduled by the forward airspeed (None: fixed gains)")
+
+    def at_speed(self, speed: float) -> ControllerConfig:
+        """A copy with the schedule's gains at ``speed`` (m/s) and no schedule: the fixed
+        gains the controller flies with there (what the linear analysis analyses)."""
+        out = self.model_copy(deep=True, update={"schedule": None})
+        if self.schedule is not None:
+            for key, value in self.schedule.at(speed).items():
+                section, name = key.split(".")
+                setattr(getattr(out, section), name, value)
+        return out
 
 
 # --- blocks -----------------------------------------------------------------------
@@ -398,6 +473,22 @@ class SetpointFilter:
         return y.tolist()
 
 
+class _Overlay:
+    """A config seen with some fields replaced (the scheduled gains of one step), without
+    copying or validating it at the control rate; the config itself is left alone."""
+
+    __slots__ = ("_base", "_fields")
+
+    def __init__(self, base, fields: dict) -> None:
+        self._base, self._fields = base, fields
+
+    def __getattr__(self, name: str):
+        fields = object.__getattribute__(self, "_fields")
+        if name in fields:
+            return fields[name]
+        return getattr(object.__getattribute__(self, "_base"), name)
+
+
 class FlightController:
     """The paper's control model: estimates → deformation-mode commands.
 
@@ -427,6 +518,7 @@ class FlightController:
         # the sideslip (sensing.sideslip_roll, _yaw) through the rate estimates' filter
         self.sideslip = SetpointFilter(rate_response)
         self.signals: dict[str, float] = {}
+        self.schedule_speed: float | None = None  # the low-passed scheduling variable (m/s)
 
     def rebind(self) -> None:
         """Point the blocks at the (possibly replaced) sub-configs."""
@@ -440,6 +532,8 @@ class FlightController:
         c = self.config
         if c.sensing.translation_window > 0 or c.sensing.rate_window > 0:
             est = self._window(est, dt)
+        if c.schedule is not None:
+            c = self._scheduled(c, est, dt)
         k_roll, k_yaw = c.sensing.sideslip_roll, c.sensing.sideslip_yaw
         if k_roll or k_yaw:
             v = self.sideslip.step([est["lateral_velocity"], 0.0, 0.0], dt)[0]
@@ -512,6 +606,23 @@ class FlightController:
         self.signals = sig
         return modes
 
+    def _scheduled(self, c: ControllerConfig, est: dict, dt: float) -> _Overlay:
+        """``c`` seen through the schedule's gains at the low-passed forward-velocity
+        estimate; the velocity blocks are pointed at the same views for this step."""
+        v = est["forward_velocity"]
+        if self.schedule_speed is None:
+            self.schedule_speed = v
+        self.schedule_speed += (1.0 - math.exp(-dt / c.schedule.time_constant)) * (
+            v - self.schedule_speed)
+        sections: dict[str, dict[str, float]] = {}
+        for key, value in c.schedule.at(self.schedule_speed).items():
+            section, name = key.split(".")
+            sections.setdefault(section, {})[name] = value
+        view = _Overlay(c, {k: _Overlay(getattr(c, k), g) for k, g in sections.items()})
+        self.forward.config, self.lateral.config = view.forward_velocity, view.lateral_velocity
+        self.vertical.config, self.altitude.config = view.vertical_velocity, view.altitude
+        return view
+
     def _rate_derivative(self, rates: tuple[float, float, float], dt: float
                          ) -> tuple[float, float, float]:
         """−dy/dt of ``rates`` y (pitch, yaw, roll: the estimates less any filtered
@@ -558,6 +669,7 @@ class FlightController:
             "reference": self.reference.x.tolist(),
             "sideslip": self.sideslip.x.tolist(),
             "pitch_attitude": (self.pitch_command, self.pitch_start),
+            "schedule_speed": self.schedule_speed,
         }
 
     def load_state_dict(self, s: dict) -> None:
@@ -577,3 +689,4 @@ class FlightController:
         if "sideslip" in s:
             self.sideslip.x = np.array(s["sideslip"], dtype=float)
         self.pitch_command, self.pitch_start = s.get("pitch_attitude", (0.0, None))
+        self.schedule_speed = s.get("schedule_speed")
