@@ -389,6 +389,12 @@ class _Loop:
         # sensing.sideslip_*: the lateral-velocity estimate through the rate estimates'
         # response filter.
         self.slip = (cfg.sensing.sideslip_roll, cfg.sensing.sideslip_yaw)
+        # angular_rate.latency: a first-order Padé delay (1 − hs)/(1 + hs), h = L/2, on
+        # each rate estimate after its window.
+        self.latency = cfg.angular_rate.latency
+        self.i_lat = len(names)
+        if self.latency > 0:
+            names += ["roll_rate_lat", "pitch_rate_lat", "yaw_rate_lat"]
         self.i_slip = len(names)
         self.slip_filter = _filter_ss(*hal.response_tf())
         if any(self.slip):
@@ -423,10 +429,16 @@ class _Loop:
             out[k] = c @ s + d * x[3 + k]
         return out
 
-    def rates_est(self, x: np.ndarray) -> np.ndarray:
+    def rates_windowed(self, x: np.ndarray) -> np.ndarray:
         out = self.rates_filtered(x)
         if self.rate_window > 0:
             out = 2.0 * x[self.i_rwin: self.i_rwin + 3] - out
+        return out
+
+    def rates_est(self, x: np.ndarray) -> np.ndarray:
+        out = self.rates_windowed(x)
+        if self.latency > 0:
+            out = 2.0 * x[self.i_lat: self.i_lat + 3] - out
         return out + self.rate_bias
 
     def translational(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -530,6 +542,10 @@ class _Loop:
             xi = x[self.i_rwin: self.i_rwin + 3]
             dx[self.i_rwin: self.i_rwin + 3] = (self.rates_filtered(x) - xi) / (
                 self.rate_window / 4.0)
+        if self.latency > 0:
+            xi = x[self.i_lat: self.i_lat + 3]
+            dx[self.i_lat: self.i_lat + 3] = (self.rates_windowed(x) - xi) / (
+                self.latency / 2.0)
         if any(self.slip):
             a, b, _, _ = self.slip_filter
             sl = slice(self.i_slip, self.i_slip + a.shape[0])

@@ -18,6 +18,7 @@ chosen in the scenario; a controller never reads the plant.
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Literal
 
@@ -75,6 +76,11 @@ class AngularRateConfig(_Config):
     setpoint_pitch_rate: RateSetPoint = 0.0
     setpoint_yaw_rate: RateSetPoint = 0.0
     setpoint_roll_rate: RateSetPoint = 0.0
+    # A turn about the vertical at this rate (rad/s, + left), resolved in the body at the
+    # sensed body pitch θ̂: roll Ω sin θ̂ and yaw Ω cos θ̂ added to those set-points (the
+    # vertical in the body frame, docs/conventions.md). A body-yaw command alone turns the
+    # fly about its dorsal axis, tilted θ̂ from the vertical: a cone, not a level turn.
+    setpoint_turn_rate: RateSetPoint = 0.0
     # Beyond the paper (docs/control.md): `paper` passes these scheduled set-points
     # through the haltere pathway's own response, G(s)/G(0) of Eq. 27, before they meet
     # the estimates, so command and estimate are compared with the same timing. A P law
@@ -100,6 +106,13 @@ class AngularRateConfig(_Config):
     # fly's visual horizon and ocelli give it (ideal here): no bias to ramp.
     pitch_integral: Literal["rate", "attitude"] = Field(
         "rate", description="state of integral_pitch: integrated rate error or attitude")
+    # Beyond the paper (docs/control.md, "Reflexes"): the rate law acts on the rate
+    # estimates of `latency` seconds ago (a whole number of control samples; 0 = none).
+    # The PI law with a latency of about one wingbeat is the form fitted to flies'
+    # corrections of torque pulses: yaw (Ristroph et al. 2010, PNAS 107:4820), roll
+    # (Beatus, Guckenheimer & Cohen 2015, J. R. Soc. Interface 12:20150075).
+    latency: float = Field(0.0, ge=0.0, le=0.05, allow_inf_nan=False,
+                           description="delay of the rate estimates into the law (s)")
 
 
 class VelocityConfig(_Config):
@@ -246,11 +259,12 @@ class Sensing(_Config):
 
 
 # The sections and fields a gain schedule may set: the laws' gains (not set-points,
-# switches or structure) and the sensing corrections measured about an operating point.
+# switches or structure) and the parameters measured about an operating point.
 SCHEDULABLE = {
     "angular_rate": (AngularRateConfig, ("gain_", "integral_", "derivative_")),
     "forward_velocity": (VelocityConfig, ("gain_",)),
-    "lateral_velocity": (VelocityConfig, ("gain_",)),
+    # β of axis: bank follows the body angle, which falls with speed
+    "lateral_velocity": (VelocityConfig, ("gain_", "body_angle_deg")),
     "vertical_velocity": (VerticalVelocityConfig, ("gain_",)),
     "altitude": (AltitudeConfig, ("gain_",)),
     "sensing": (Sensing, ("sideslip_",)),
@@ -486,7 +500,10 @@ class _Overlay:
         fields = object.__getattribute__(self, "_fields")
         if name in fields:
             return fields[name]
-        return getattr(object.__getattribute__(self, "_base"), name)
+        value = getattr(object.__getattribute__(self, "_base"), name)
+        if inspect.ismethod(value):  # a method reads the replaced fields too (rate_axes)
+            return value.__func__.__get__(self)
+        return value
 
 
 class FlightController:
@@ -514,6 +531,7 @@ class FlightController:
         self.pitch_start: float | None = None  # the sensed body pitch at the first step
         self.history: list[list[float]] = []  # last translational estimates (window)
         self.rate_history: list[list[float]] = []  # last rate estimates (rate_window)
+        self.latency_line: list[list[float]] = []  # rate estimates in flight (latency)
         self.reference = SetpointFilter()  # angular_rate.command_filter
         # the sideslip (sensing.sideslip_roll, _yaw) through the rate estimates' filter
         self.sideslip = SetpointFilter(rate_response)
@@ -532,6 +550,8 @@ class FlightController:
         c = self.config
         if c.sensing.translation_window > 0 or c.sensing.rate_window > 0:
             est = self._window(est, dt)
+        if c.angular_rate.latency > 0:
+            est = self._delayed(est, c.angular_rate.latency, dt)
         if c.schedule is not None:
             c = self._scheduled(c, est, dt)
         k_roll, k_yaw = c.sensing.sideslip_roll, c.sensing.sideslip_yaw
@@ -543,6 +563,11 @@ class FlightController:
         sp_pitch = evaluate(rate.setpoint_pitch_rate, t)
         sp_yaw = evaluate(rate.setpoint_yaw_rate, t)
         sp_roll = evaluate(rate.setpoint_roll_rate, t)
+        turn = evaluate(rate.setpoint_turn_rate, t)
+        if turn:
+            theta = est["pitch_attitude"]
+            sp_roll += turn * math.sin(theta)
+            sp_yaw += turn * math.cos(theta)
         sig = {}
         sp = {"pitch": sp_pitch, "yaw": sp_yaw, "roll": sp_roll}
         # What the rate law compares with the estimates; `sp` is what is recorded.
@@ -606,6 +631,14 @@ class FlightController:
         self.signals = sig
         return modes
 
+    def _delayed(self, est: dict, latency: float, dt: float) -> dict:
+        """The estimates with the rates of ``latency`` s ago (the oldest held until the
+        line has filled)."""
+        line = self.latency_line
+        line.append([est[k] for k in RATES])
+        del line[:-(round(latency / dt) + 1)]
+        return dict(est, **dict(zip(RATES, line[0], strict=True)))
+
     def _scheduled(self, c: ControllerConfig, est: dict, dt: float) -> _Overlay:
         """``c`` seen through the schedule's gains at the low-passed forward-velocity
         estimate; the velocity blocks are pointed at the same views for this step."""
@@ -659,6 +692,7 @@ class FlightController:
         return {
             "history": [list(h) for h in self.history],
             "rate_history": [list(h) for h in self.rate_history],
+            "latency_line": [list(h) for h in self.latency_line],
             "forward": (self.forward.integral, self.forward.derivative.last),
             "lateral": (self.lateral.integral, self.lateral.derivative.last),
             "vertical": (self.vertical.integral, self.vertical.derivative.last),
@@ -683,6 +717,7 @@ class FlightController:
         self.rate_lowpass = None if lowpass is None else list(lowpass)
         self.history = [list(h) for h in s.get("history", [])]
         self.rate_history = [list(h) for h in s.get("rate_history", [])]
+        self.latency_line = [list(h) for h in s.get("latency_line", [])]
         self.tunnel.yaw_rate, self.tunnel.position = s["tunnel"]
         if "reference" in s:
             self.reference.x = np.array(s["reference"], dtype=float)

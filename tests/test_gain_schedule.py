@@ -77,3 +77,27 @@ def test_choose_gains_refuses_to_tune_a_scheduled_gain():
     scenario.controller.schedule = SCHEDULE
     with pytest.raises(ValueError, match="forward_velocity.gain_p"):
         choose_gains([], scenario, ["forward_velocity.gain_p"])
+
+
+def test_a_turn_rate_is_resolved_about_the_vertical_at_the_sensed_body_pitch():
+    import math
+
+    c = FlightController(ControllerConfig(angular_rate={"setpoint_turn_rate": 2.0}), LIMITS)
+    c.step(0.0, ZERO | {"pitch_attitude": math.radians(30.0)}, 1e-3)
+    # the vertical in the body frame at 30° nose-up: (sin 30°, 0, cos 30°) = roll, yaw
+    assert c.signals["setpoint_roll_rate"] == pytest.approx(1.0)
+    assert c.signals["setpoint_yaw_rate"] == pytest.approx(math.sqrt(3.0))
+
+
+def test_a_scheduled_bank_angle_turns_the_banking_axis():
+    import math
+
+    schedule = {"speeds": [0.0, 1.0], "gains": {"lateral_velocity.body_angle_deg": [60.0, 0.0]}}
+    cfg = ControllerConfig(lateral_velocity={"enabled": True, "axis": "bank", "gain_p": -1.0,
+                                             "setpoint": 1.0},
+                           schedule=schedule | {"time_constant": 1e-9})
+    c = FlightController(cfg, LIMITS)
+    c.step(0.0, ZERO | {"forward_velocity": 0.5}, 1e-3)
+    # β = 30° at 0.5 m/s: roll cos 30°, yaw −sin 30° of the loop's −1 rad/s
+    assert c.signals["setpoint_roll_rate"] == pytest.approx(-math.cos(math.radians(30.0)))
+    assert c.signals["setpoint_yaw_rate"] == pytest.approx(math.sin(math.radians(30.0)))

@@ -1,0 +1,69 @@
+# coordinated_turn: a flycore scenario (`flycore run coordinated_turn`).
+# Copy this file to make your own.
+# Fields and their ranges: flycore/scenario.py and docs/conventions.md; SI units,
+# angles in degrees where a key ends in _deg. Any field can be overridden with
+# --set dotted.path=value; fields left out keep their defaults.
+name: coordinated_turn
+description: >
+  A steady coordinated turn: forward flight at 0.3 m/s (the `forward_step` preset's
+  gains, ideal sensors), then from 0.6 s a turn about the vertical at 3 rad/s
+  (controller.angular_rate.setpoint_turn_rate, resolved in the body at the sensed body
+  pitch). The lateral loop banks into the turn so the fly does not slip sideways; the
+  altitude law carries an integral term, which removes the PD law's steady sag as the
+  banked wings' lift tilts.
+duration: 2.0
+# The state at t = 0: position (m), velocity (m/s), angles in degrees.
+initial:
+  body_angle_deg: 45.0
+  start: trimmed  # no start-up kick (docs/control.md)
+# Closed-loop control (flycore.control); set-points and gains have ranges (docs).
+controller:
+  # Estimates (docs/control.md): rates as the net rotation over the last wingbeat,
+  # translation low-passed over 5 ms and averaged over a wingbeat.
+  sensing:
+    rates: wingbeat
+    time_constant: 0.005
+    translation_window: 0.005
+  # Eqs. 29-31: rate errors (rad/s) to the pitch, yaw, roll modes (rad per rad/s).
+  angular_rate:
+    gain_pitch: 0.0054
+    gain_yaw: -0.02089
+    gain_roll: -0.004533
+    integral_pitch: 0.3801
+    integral_yaw: -0.1113
+    integral_roll: -0.3451
+    # a turn about the vertical, + left (rad/s)
+    setpoint_turn_rate: {kind: step, before: 0.0, after: 3.0, time: 0.6}
+    mixing:
+    - - 0.48864
+      - -0.41596
+    - - 0.60073
+      - 0.48864
+  # Eq. 32: forward-velocity error (m/s) to the pitch-rate set-point.
+  forward_velocity:
+    enabled: true
+    gain_p: -16.13
+    gain_d: -0.8709
+    gain_i: -0.7077
+    setpoint:
+      kind: step
+      before: 0.0
+      after: 0.3
+      time: 0.1
+  # Eq. 32 for the sideways velocity (m/s), here by banking about the horizontal axis (axis: bank).
+  lateral_velocity:
+    enabled: true
+    axis: bank
+    gain_p: -16.47
+    gain_d: -2.506
+    gain_i: -0.8629
+    setpoint: 0.0
+  # Eqs. 35-36: altitude error (m) to wingbeat frequency (Hz) and amplitude (rad).
+  altitude:
+    enabled: true
+    setpoint: 0.0
+    gain_frequency_p: 1600
+    gain_frequency_i: 5000   # beyond Eqs. 35-36, as in `tunnel`: no steady sag in the turn
+    gain_frequency_d: 120
+    gain_amplitude_p: 10
+    gain_amplitude_d: 0.75

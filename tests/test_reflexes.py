@@ -1,0 +1,23 @@
+"""Reflexes at the flies' perturbation sizes (docs/control.md, "Reflexes"): the rate
+law's latency, and the torque-pulse presets against the published corrections."""
+
+import pytest
+
+from flycore.control import ControllerConfig, FlightController
+
+LIMITS = {"stroke_mean": (-0.5, 0.5), "stroke_amplitude_difference": (-0.7, 0.7),
+          "stroke_plane_difference": (-0.5, 0.5), "frequency_change": (-40.0, 40.0),
+          "amplitude_change": (-0.7, 0.4)}
+ZERO = {"roll_rate": 0.0, "pitch_rate": 0.0, "yaw_rate": 0.0, "forward_velocity": 0.0,
+        "lateral_velocity": 0.0, "vertical_velocity": 0.0, "altitude": 0.0, "wfi": 0.0,
+        "stripe_angle": 0.0}
+
+
+def test_the_rate_law_acts_one_latency_after_a_rate_step():
+    c = FlightController(ControllerConfig(angular_rate={"gain_pitch": 0.01, "latency": 0.005}),
+                         LIMITS)
+    out = [c.step(1e-3 * k, ZERO | {"pitch_rate": 2.0 if k >= 3 else 0.0}, 1e-3).stroke_mean
+           for k in range(12)]
+    # the step enters at sample 3 and reaches the law 5 samples (5 ms) later
+    assert out[:8] == [0.0] * 8
+    assert out[8:] == pytest.approx([-0.02] * 4)
