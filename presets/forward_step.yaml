@@ -53,6 +53,22 @@ controller:
     gain_d: -2.506
     gain_i: -0.8629
     setpoint: 0.0
+  # Gains scheduled by the forward airspeed (docs/control.md, "The flight envelope"):
+  # up to 0.3 m/s the fixed gains above (chosen on the hover and 0.3 m/s models); at
+  # 0.6, 0.8 and 1.0 m/s the pitch and forward gains from choose_gains on the model
+  # there (every mode at zeta >= 0.5, vx step settled within 0.3 s), the banking axis
+  # turned towards the body's roll axis, and at 1.0 m/s a weaker yaw integral (the
+  # nonlinear fly's slow lateral swing; the model does not see it). Interpolated between.
+  schedule:
+    speeds: [0.0, 0.3, 0.6, 0.8, 1.0]
+    gains:
+      angular_rate.gain_pitch: [0.0054, 0.0054, 0.006461, 0.008716, 0.01264]
+      angular_rate.integral_pitch: [0.3801, 0.3801, 0.3188, 0.7821, 1.146]
+      angular_rate.integral_yaw: [-0.1113, -0.1113, -0.1113, -0.1113, -0.0334]
+      forward_velocity.gain_p: [-16.13, -16.13, -12.98, -16.04, -26.63]
+      forward_velocity.gain_d: [-0.8709, -0.8709, -1.534, -2.039, -3.515]
+      forward_velocity.gain_i: [-0.7077, -0.7077, -0.7025, -0.8695, -1.228]
+      lateral_velocity.body_angle_deg: [45.0, 45.0, 10.0, 10.0, 10.0]
   # Eqs. 35-36: altitude error (m) to wingbeat frequency (Hz) and amplitude (rad).
   altitude:
     enabled: true
