@@ -11,9 +11,9 @@ from flycore.analysis import settled_mean, wingbeat_average
 from flycore.scenario import load
 from flycore.simulation import Simulation
 
-# m/s, forward-speed set-points of the sweep: the presets' gains are chosen about hover and
-# 0.3 m/s; from ≈ 0.5 m/s their lateral loop no longer holds (docs/control.md).
-SPEEDS = (0.1, 0.2, 0.3, 0.4)
+# m/s, forward-speed set-points of the sweep: to 1.0 m/s on `forward_step`'s gain schedule
+# (docs/control.md, "The flight envelope").
+SPEEDS = (0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0)
 
 
 def _run(name: str, overrides=(), progress=None):
@@ -120,13 +120,28 @@ def make_figures(out: str | Path, progress=None) -> list[Path]:
     b.legend(loc="upper right")
     save(fig, "fig13_tunnel.png")
 
-    sweep = np.array(forward_speed_sweep(progress=progress))
-    fig, (ax,) = _axes(plt, 1, "Steady body angle against forward speed")
-    ax.plot(sweep[:, 0], np.degrees(sweep[:, 2]), "o-")
-    ax.set(xlabel="forward-speed set-point (m/s)", ylabel="steady body pitch angle (°)")
-    save(fig, "body_angle_vs_speed.png")
+    paths.append(body_angle_figure(out, progress))
     paths.append(conventions_figure(out))
     return paths
+
+
+def body_angle_figure(out: str | Path, progress=None) -> Path:
+    """The steady body angle against the forward-speed set-point (`forward_step`)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sweep = np.array(forward_speed_sweep(progress=progress))
+    fig, (ax,) = _axes(plt, 1, "Steady body angle against forward speed")
+    ax.plot(sweep[:, 1], np.degrees(sweep[:, 2]), "o-", label="forward_step, settled")
+    ax.set(xlabel="forward speed (m/s)", ylabel="steady body pitch angle (°)")
+    ax.legend(loc="upper right", fontsize="small")
+    fig.tight_layout()
+    path = Path(out) / "body_angle_vs_speed.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def conventions_figure(out: str | Path, phase: float = 0.25) -> Path:

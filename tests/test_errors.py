@@ -215,8 +215,8 @@ def test_gain_bounds_lie_10_to_1000_times_above_the_largest_preset_value():
 
 def test_presets_command_at_most_6_rad_s_and_0_4_m_s():
     """docs/conventions.md, the set-point ranges' "why" column: the presets' rate
-    set-points reach at most 6 rad/s (Fig. 10) and their velocity set-points 0.4 m/s
-    (with the body-angle figure's speeds)."""
+    set-points reach at most 6 rad/s (Fig. 10) and their velocity set-points 0.4 m/s;
+    the body-angle figure's speeds reach 1.0 m/s (the gain schedule's range)."""
     from flycore.figures import SPEEDS
     from flycore.signals import extremes
 
@@ -230,7 +230,7 @@ def test_presets_command_at_most_6_rad_s_and_0_4_m_s():
     print(f"largest |rate set-point| {max(map(abs, rates))} rad/s, |velocity| "
           f"{max(map(abs, speeds))} m/s; the figure's speeds {SPEEDS} m/s")
     assert max(map(abs, rates)) == 6.0
-    assert max(map(abs, speeds)) <= 0.4 and max(SPEEDS) == 0.4
+    assert max(map(abs, speeds)) <= 0.4 and max(SPEEDS) == 1.0
 
 def test_simulation_set_refuses_an_out_of_range_set_point_and_changes_nothing():
     sim = Simulation(load("hover", duration=0.01))
