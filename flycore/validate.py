@@ -125,25 +125,41 @@ def correction(axis: str, quick: bool) -> tuple[float, float]:
     in the `PEAK_WINDOW` after the pulse's start (later the twins drift apart by the
     hover's own slow oscillation); the correction time (s) runs from the pulse's start
     until the difference first comes back within 10 % of that peak (rad)."""
+
+    duration = PULSE_START + AFTER
+    document = load("hover", duration=duration).model_dump(mode="json")
+    document["perturbations"] = [{"axis": axis, "torque": PULSE_TORQUE, "start": PULSE_START,
+                                  "duration": PULSE_DURATION}]
+    return pulse_correction(document)[:2]
+
+
+def pulse_correction(document: dict) -> tuple[float, float, float]:
+    """(correction time s, peak excursion rad, final excursion rad) of the scenario
+    ``document``'s first torque pulse, as :func:`correction` measures it: against a twin
+    run without the pulses, the peak within `PEAK_WINDOW` of the pulse's start, the time
+    from that start until the excursion is first back within 10 % of the peak; the final
+    excursion is the wingbeat-averaged difference at the end of the run."""
     from flycore.analysis import wingbeat_average
     from flycore.scenario import validate
     from flycore.simulation import Simulation
 
-    duration = PULSE_START + AFTER
-    document = load("hover", duration=duration).model_dump(mode="json")
+    pulse = document["perturbations"][0]
+    axis, start = pulse["axis"], pulse["start"]
     angles = []
-    for pulses in ([], [{"axis": axis, "torque": PULSE_TORQUE, "start": PULSE_START,
-                         "duration": PULSE_DURATION}]):
+    for pulses in ([], document["perturbations"]):
         sim = Simulation(validate({**document, "perturbations": pulses}))
         sim.run()
         t = sim.recorder["t"]
-        angles.append(wingbeat_average(t, sim.recorder[axis], sim.scenario.kinematics.frequency))
-    d = np.abs(angles[1] - angles[0])
-    window = (t >= PULSE_START) & (t <= PULSE_START + PEAK_WINDOW)
+        angle = sim.recorder[axis]
+        angles.append(wingbeat_average(t, np.unwrap(angle) if axis == "yaw" else angle,
+                                       sim.scenario.kinematics.frequency))
+    signed = angles[1] - angles[0]
+    d = np.abs(signed)
+    window = (t >= start) & (t <= start + PEAK_WINDOW)
     k_peak = int(np.argmax(np.where(window, d, -1.0)))
     peak = float(d[k_peak])
     back = np.flatnonzero((t > t[k_peak]) & (d <= 0.1 * peak))
-    return (float(t[back[0]] - PULSE_START) if len(back) else math.inf), peak
+    return (float(t[back[0]] - start) if len(back) else math.inf), peak, float(signed[-1])
 
 
 def pitch_correction(quick: bool) -> Row:
@@ -162,6 +178,16 @@ def roll_correction(quick: bool) -> Row:
     return Row("roll correction time after a 5 ms pulse (ms)", 1e3 * time, 30.0, 7.0,
                "Beatus et al. 2015: 30 ± 7 ms",
                f"hover preset, peak excursion {math.degrees(peak):.0f}°, back within 10 %")
+
+
+def pitch_correction_large(quick: bool) -> Row:
+    # Whitehead et al. 2015 (J. Exp. Biol. 218:3508) knocked flies by up to 40° in pitch;
+    # the 29 ± 8 ms correction is theirs (pitch_correction, above).
+    time, peak, _ = pulse_correction(load("pitch_pulse").model_dump(mode="json"))
+    return Row("pitch correction time after a ≈ 40° pulse (ms)", 1e3 * time, 29.0, 8.0,
+               "Whitehead et al. 2015: 29 ± 8 ms, up to 40°",
+               f"pitch_pulse preset (paper's chain), peak excursion {math.degrees(peak):.0f}°, "
+               "back within 10 %")
 
 
 SACCADE_START, SACCADE_DURATION = 0.1, 0.05  # s
@@ -195,7 +221,8 @@ def saccade(quick: bool) -> Row:
 
 
 COMPARISONS: tuple[Callable[[bool], Row], ...] = (
-    tip_speed, reynolds, lift_over_weight, pitch_correction, roll_correction, saccade)
+    tip_speed, reynolds, lift_over_weight, pitch_correction, roll_correction,
+    pitch_correction_large, saccade)
 
 
 def run_validation(quick: bool = False, progress: Callable[[], None] | None = None
