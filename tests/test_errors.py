@@ -177,6 +177,8 @@ def test_every_set_point_and_gain_of_the_controller_has_a_finite_range():
     schema = ControllerConfig.model_json_schema()
     for name, model in schema["$defs"].items():
         for field, spec in model.get("properties", {}).items():
+            if (name, field) == ("GainSchedule", "gains"):
+                continue  # each value in its field's own range (tests/test_gain_schedule.py)
             if field.startswith(("gain", "integral", "setpoint")):
                 lo = spec.get("minimum", spec.get("exclusiveMinimum"))
                 hi = spec.get("maximum", spec.get("exclusiveMaximum"))
