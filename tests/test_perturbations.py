@@ -55,14 +55,26 @@ def test_pulses_are_validated_with_the_field_named():
 
 
 def test_a_pulse_set_while_running_acts_from_its_start():
+    """A pulse set at t = 5 ms for 3 ms adds τΔt / I_pitch to the pitch rate (I_pitch the
+    whole fly's inertia about the pitch axis, from DART's mass matrix at the onset): the
+    same run without it is the reference."""
+    from flycore.rotations import exp_so3
+
+    torque, duration = 5e-9, 3e-3
     sim = Simulation(validate({"duration": 0.02}))
     sim.advance(0.005)
-    before = sim.plant.state()["pitch_rate"]
-    sim.set("perturbations", [{"axis": "pitch", "torque": 5e-9, "start": 0.005,
-                               "duration": 0.003}])
-    sim.advance(0.003)
+    r = exp_so3(sim.plant.skel.getPositions()[0:3])
+    inertia = sim.plant.skel.getMassMatrix()[0:3, 0:3]  # world, about the COM
+    pitch_axis = r @ np.array([0.0, -1.0, 0.0])  # nose-up (docs/conventions.md)
+    hand = -(r.T @ np.linalg.solve(inertia, pitch_axis * torque * duration))[1]
+    sim.set("perturbations", [{"axis": "pitch", "torque": torque, "start": 0.005,
+                               "duration": duration}])
+    sim.advance(duration)
     twin = Simulation(validate({"duration": 0.02}))
     twin.advance(0.008)
     kick = sim.plant.state()["pitch_rate"] - twin.plant.state()["pitch_rate"]
-    print(f"pitch rate {before:.2f} -> kick {kick:.2f} rad/s")
-    assert kick > 1.0  # rad/s: 15 pN·m·s on ~1e-13 kg·m² is ~100 rad/s before damping
+    print(f"kick {kick:.2f} rad/s, τΔt/I = {hand:.2f} rad/s")
+    # 15 pN·m·s on I_pitch ≈ 4.8e-13 kg·m² is ≈ 31 rad/s; the air's damping over the 3 ms
+    # (a time constant of tens of ms: paper Fig. 10's recovery) takes off at most a few %.
+    assert hand == pytest.approx(31.0, rel=0.05)
+    assert 0.95 * hand <= kick <= 1.01 * hand

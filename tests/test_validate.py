@@ -71,3 +71,23 @@ def test_docs_hold_the_table_the_command_prints(table):
             -len(documented[name][1].partition(".")[2]))
         assert value == pytest.approx(row["flycore"], abs=tolerance), name
         assert documented[name][4] == row["source"], name
+
+
+def test_agrees_is_the_published_spread_rule_and_every_row_agrees(table):
+    """`agrees` is |flycore − published| ≤ spread (10 % of the value without one), checked
+    here by hand on each row; and every row of the table agrees (a model that drifted off
+    a published value turns this test red, not just the ✗ in the docs)."""
+    for name, row in table.items():
+        band = row["spread"] if row["spread"] is not None else 0.1 * abs(row["published"])
+        assert row["agrees"] == (abs(row["flycore"] - row["published"]) <= band), name
+        assert row["agrees"], (name, row["flycore"], row["published"], band)
+
+
+def test_agrees_at_the_edges_of_the_band():
+    from flycore.validate import Row
+
+    assert Row("q", 1.5, 1.0, 0.5, "s", "n").agrees  # on the edge of ±0.5
+    assert not Row("q", 1.51, 1.0, 0.5, "s", "n").agrees
+    assert not Row("q", 0.49, 1.0, 0.5, "s", "n").agrees
+    assert Row("q", -1.09, -1.0, None, "s", "n").agrees  # within 10 % of |−1|
+    assert not Row("q", -1.2, -1.0, None, "s", "n").agrees
