@@ -18,6 +18,11 @@ from flycore.scenario import Scenario
 
 from .scene3d import Frame
 
+# Rows are stamped with a clock summed step by step, frame times by multiplication: the
+# same instant can differ by a few ulps either way. A row this close to a time counts as
+# at it (a physics step is ≥ 1 µs; summing 1e6 steps errs by ~1e-10 s).
+SAME_INSTANT = 1e-9  # s
+
 
 def read_recording(path: Path) -> dict[str, np.ndarray]:
     """Columns of a Parquet or CSV recording, float64."""
@@ -62,8 +67,9 @@ class Replay:
         return float(self.t[-1])
 
     def index(self, t: float) -> int:
-        """The last row at or before t."""
-        return int(np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 1))
+        """The last row at or before t (within `SAME_INSTANT`)."""
+        i = np.searchsorted(self.t, t + SAME_INSTANT, side="right") - 1
+        return int(np.clip(i, 0, len(self.t) - 1))
 
     def value(self, name: str, i: int) -> float:
         col = self.columns.get(name)

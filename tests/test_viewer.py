@@ -159,17 +159,86 @@ def test_sliders_come_from_the_schema_with_its_bounds_or_a_span_around_the_value
             assert s.lo <= get_path(gains, s.path) <= s.hi
 
 
-def test_flycore_export_writes_a_viser_file_of_the_expected_frames(tmp_path, capsys):
+def viser_frames(path, fps: float) -> tuple[float, list[dict[str, dict]]]:
+    """Decode a `.viser` file (viser's format: an 8-byte size, then zstd of an 8-byte
+    msgpack length, the msgpack {durationSeconds, messages: [(time, message)]}, and
+    binary buffers) into the scene nodes' position and wxyz at each frame: the last value
+    set at or before frame k's time k / fps, as the player shows it (nodes never moved are
+    left out)."""
+    import msgspec
+    import zstandard
+
+    raw = path.read_bytes()
+    inner = zstandard.ZstdDecompressor().decompress(
+        raw[8:], max_output_size=int.from_bytes(raw[:8], "little"))
+    n = int.from_bytes(inner[:8], "little")
+    doc = msgspec.msgpack.decode(inner[8:8 + n])
+    frames, state = [], {}
+    count = round(doc["durationSeconds"] * fps)
+    messages = sorted(doc["messages"], key=lambda m: m[0])
+    j = 0
+    for k in range(count):
+        while j < len(messages) and messages[j][0] <= (k + 0.5) / fps:
+            msg = messages[j][1]
+            key = {"SetPositionMessage": "position", "SetOrientationMessage": "wxyz"}.get(
+                msg["type"])
+            if key:  # a new node sits at the origin, unrotated (viser's defaults)
+                node = state.setdefault(msg["name"], {"position": np.zeros(3),
+                                                      "wxyz": np.array([1.0, 0, 0, 0])})
+                node[key] = np.array(msg[key])
+            j += 1
+        frames.append({name: dict(v) for name, v in state.items()})
+    return doc["durationSeconds"], frames
+
+
+def _matrix(wxyz) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (w, x, y, z), by the textbook formula."""
+    w, x, y, z = wxyz / np.linalg.norm(wxyz)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def test_flycore_export_draws_each_recorded_row_at_its_frame(tmp_path, capsys):
+    """The `.viser` file, decoded: frame k shows row k of the recording (0.01 s at 0.01×
+    and 20 frames/s is one 0.5 ms row a frame) — the body at the recorded position (mm)
+    with its nose at the recorded pitch (elevation of body x) and yaw (its heading) and
+    its left axis at the recorded roll, and each wing at the kinematics' rotation for
+    the recorded phase and modes."""
     from flycore import cli
+    from flycore.kinematics import MODE_NAMES
+    from flycore_server.replay import read_recording
 
     rec = tmp_path / "hover.parquet"
     assert cli.main(["run", "hover", "--duration", "0.01", "--out", str(rec)]) == 0
+    rows = read_recording(rec)
     out = tmp_path / "hover.viser"
     capsys.readouterr()
     assert cli.main(["export", str(rec), "--viser", str(out), "--speed", "0.01",
                      "--fps", "20"]) == 0
-    # 0.01 s at 0.01× is 1 s of playback: 20 frames from t = 0 to 0.01 s inclusive (21)
     assert "wrote 21 frames" in capsys.readouterr().err
-    assert out.stat().st_size > 1000
+    duration, frames = viser_frames(out, fps=20)
+    assert len(frames) == 21 == len(rows["t"])
+    kinematics = s3.FlyGeometry.build(scn.load("hover")).kinematics
+    wing_moved = []
+    for k, shown in enumerate(frames):
+        fly = shown["/fly"]
+        np.testing.assert_allclose(fly["position"], 1e3 * np.array(
+            [rows["x"][k], rows["y"][k], rows["z"][k]]), atol=1e-9, err_msg=f"frame {k}")
+        r = _matrix(fly["wxyz"])
+        nose, left = r[:, 0], r[:, 1]
+        assert math.asin(nose[2]) == pytest.approx(rows["pitch"][k], abs=1e-9), k
+        assert math.atan2(nose[1], nose[0]) == pytest.approx(rows["yaw"][k], abs=1e-9), k
+        # roll: the left axis' elevation, sin(roll)·cos(pitch) for z-y-x angles
+        assert left[2] == pytest.approx(math.sin(rows["roll"][k]) * math.cos(
+            rows["pitch"][k]), abs=1e-9), k
+        modes = np.array([rows[m][k] for m in MODE_NAMES])
+        want = kinematics.rotations(rows["wing_phase"][k], modes)
+        for w in (0, 1):
+            got = _matrix(shown[f"/fly/wing{w}"]["wxyz"])
+            np.testing.assert_allclose(got, want[w], atol=1e-9, err_msg=f"frame {k} wing {w}")
+        wing_moved.append(shown["/fly/wing0"]["wxyz"])
+    # a wingbeat is 5 ms: ten frames; the wings are not drawn still
+    assert np.ptp(np.array(wing_moved), axis=0).max() > 0.5
     assert cli.main(["export", str(rec), "--viser", str(tmp_path / "x.mp4")]) == 2
     assert "--viser" in capsys.readouterr().err
