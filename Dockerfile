@@ -7,6 +7,10 @@ FROM python:3.11-slim
 
 ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 \
     NUMBA_CACHE_DIR=/tmp/numba-cache
+# dartpy's wheel links libGL (and through it X11) even headless; the slim image has
+# neither (found by `make docker-check`: "libGL.so.1: cannot open shared object file").
+RUN apt-get update && apt-get install -y --no-install-recommends libgl1 \
+    && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY pyproject.toml README.md ./
 COPY flycore flycore

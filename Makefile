@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: run test bench lint clean
+.PHONY: run test bench lint clean docker-check
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -21,6 +21,9 @@ test: $(STAMP)  ## the suite in parallel, then the system tier (tests/conftest.p
 
 bench: $(STAMP)
 	$(VENV)/bin/flycore bench --convergence
+
+docker-check:  ## build the Dockerfile in a debootstrapped bookworm root and serve (root; minutes)
+	$(PYTHON) .ci/docker_check.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check flycore tests benchmarks server examples

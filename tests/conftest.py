@@ -12,11 +12,12 @@ from flycore.scenario import load
 from flycore.simulation import Simulation
 
 # Tests of whole running systems — live servers in subprocesses, the headless browser,
-# the soak, the API fuzz, the wheel in a fresh venv — are the `system` tier: `make test`
-# runs the rest in parallel first (the suite a code change is checked against), then
-# these one at a time, since they measure or depend on a machine that is not shared.
+# the soak, the API fuzz, the wheel in a fresh venv, the Docker image — are the `system`
+# tier: `make test` runs the rest in parallel first (the suite a code change is checked
+# against), then these one at a time, since they measure or depend on a machine that is not shared.
 SYSTEM = {"test_viewer_browser.py", "test_server_soak.py", "test_server_fuzz.py",
-          "test_server_load.py", "test_server_live.py", "test_packaging.py"}
+          "test_server_load.py", "test_server_live.py", "test_packaging.py",
+          "test_docker_image.py"}
 
 
 def pytest_collection_modifyitems(items):
