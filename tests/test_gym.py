@@ -121,3 +121,61 @@ def test_wing_reach_is_the_wing_tips_greatest_distance_from_the_body_centre():
           f"WING_REACH {flycore.gym.WING_REACH * 1e3} mm")
     assert reach * 1e3 == pytest.approx(2.9, abs=0.05)  # the doc's one decimal
     assert flycore.gym.WING_REACH == pytest.approx(reach, abs=0.05e-3)
+
+
+# --- rewards and terminations against hand values, on scripted (prescribed) flights ------------
+
+def _scripted(preset: str, velocity) -> dict:
+    """The preset, its body moved at a constant world velocity (m/s) from the start pose
+    (body_motion `prescribed`), so each step's displacement is known by hand."""
+    from flycore.scenario import load
+
+    doc = load(preset).model_dump(mode="json")
+    doc["body_motion"] = {"kind": "prescribed", "velocity": list(velocity)}
+    return doc
+
+
+@pytest.mark.parametrize("vx, per_step", [(0.2, 1.0), (0.1, 0.5), (0.0, 0.0), (-0.3, -1.5)])
+def test_tunnel_rewards_forward_progress_in_units_of_0_2_m_per_s(vx, per_step):
+    """docs/gym.md: 1 a step at the set-point speed 0.2 m/s forward, in proportion; flying
+    backward costs as much."""
+    env = flycore.gym.TunnelEnv(duration=0.02, max_offset=0.0, max_heading_deg=0.0,
+                                scenario=_scripted("tunnel", (vx, 0, 0)))
+    env.reset(seed=0)
+    rewards = []
+    for _ in range(10):
+        _, reward, terminated, truncated, _ = env.step(np.zeros(5))
+        assert not terminated
+        rewards.append(reward)
+    assert rewards == pytest.approx([per_step] * 10, abs=1e-6)
+
+
+def test_tunnel_ends_when_a_wing_tip_would_touch_the_wall():
+    """Drifting left at 1 m/s from the mid-line of the 50 mm tunnel, a wing tip (2.9 mm
+    from the centre) reaches the wall at y = 25 − 2.9 = 22.1 mm: after 22.1 ms, so the
+    episode terminates at the 23rd 1 ms step, not before."""
+    env = flycore.gym.TunnelEnv(duration=0.1, max_offset=0.0, max_heading_deg=0.0,
+                                scenario=_scripted("tunnel", (0, 1.0, 0)))
+    env.reset(seed=0)
+    steps = 0
+    while True:
+        _, _, terminated, truncated, info = env.step(np.zeros(5))
+        steps += 1
+        if terminated or truncated:
+            break
+    assert terminated and info["failure"] == "hit a wall" and steps == 23
+    assert info["position"][1] == pytest.approx(0.023, abs=1e-6)
+
+
+def test_hover_rewards_staying_put_and_ends_beyond_two_centimetres():
+    """1 − d / 2 cm a step, d the distance from the start: drifting at 0.7 m/s the fly is
+    0.7 mm further each 1 ms step, and past 2 cm after 28.6 ms — the 29th step ends it."""
+    v = np.array([0.42, 0.0, -0.56])  # |v| = 0.7 m/s, forward and down
+    env = flycore.gym.HoverEnv(duration=0.1, scenario=_scripted("hover", v))
+    env.reset(seed=0)
+    for n in range(1, 40):
+        _, reward, terminated, truncated, info = env.step(np.zeros(5))
+        if terminated:
+            break
+        assert reward == pytest.approx(1 - 0.7 * n * 1e-3 / 0.02, abs=1e-6), n
+    assert n == 29 and info["failure"] == "left the hover region"
