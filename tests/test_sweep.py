@@ -329,3 +329,85 @@ def test_gust_robustness_map_is_mirror_symmetric_and_a_side_gust_costs_most():
     strong = {d: loss[(0.5, d)] for d in (0, 45, 90, 135, 180)}
     assert max(strong, key=strong.get) == 90 and min(strong, key=strong.get) == 0
     assert loss[(0.5, 180)] > loss[(0.1, 180)]
+
+
+# --- every axis kind against hand-computed points and sample statistics -------------------
+
+def test_a_grid_is_the_product_of_its_axes_first_axis_slowest_then_the_points():
+    doc = {"base": "hover",
+           "axes": [{"field": "controller.forward_velocity.setpoint", "values": [0.1, 0.2]},
+                    {"field": "wind.steady", "values": [[0, 0, 0], [0, 0.1, 0], [0.2, 0, 0]]}],
+           "points": [{"controller.forward_velocity.setpoint": 0.5, "wind.steady": [0, 0, 1]}]}
+    points = sw.plan(sw.load_sweep(doc))
+    by_hand = [(s, w) for s in (0.1, 0.2) for w in ([0, 0, 0], [0, 0.1, 0], [0.2, 0, 0])]
+    by_hand.append((0.5, [0, 0, 1]))
+    assert [(p.document["controller"]["forward_velocity"]["setpoint"],
+             list(p.document["wind"]["steady"])) for p in points] == by_hand
+    assert [p.index for p in points] == list(range(7))
+
+
+N = 4000
+
+
+@pytest.mark.parametrize("axis, mean, sd", [
+    ({"uniform": [0.004, 0.012]}, 0.008, 0.008 / 12 ** 0.5),  # (a+b)/2, (b−a)/√12
+    ({"normal": [0.3, 0.05]}, 0.3, 0.05),
+    # log-uniform: ln x uniform on [ln a, ln b)
+    ({"log_uniform": [1e-3, 1e-1]}, math.log(1e-2), math.log(100) / 12 ** 0.5),
+])
+def test_random_draws_have_their_distributions_mean_and_spread(axis, mean, sd):
+    doc = {"base": "hover", "samples": N, "seed": 3, "axes": [{"name": "x", **axis}]}
+    x = np.array([p["x"] for p in sw.parameter_sets(sw.load_sweep(doc))])
+    if "log_uniform" in axis:
+        assert x.min() >= 1e-3 and x.max() < 1e-1
+        x = np.log(x)
+    if "uniform" in axis:
+        assert x.min() >= 0.004 and x.max() < 0.012
+    assert len(x) == N
+    # four standard errors of the mean and of the standard deviation (≈ sd/√(2N))
+    assert x.mean() == pytest.approx(mean, abs=4 * sd / N ** 0.5)
+    assert x.std(ddof=1) == pytest.approx(sd, abs=4 * sd / (2 * N) ** 0.5)
+
+
+def test_choice_draws_each_option_about_equally_often():
+    doc = {"base": "hover", "samples": N, "seed": 5,
+           "axes": [{"name": "c", "choice": ["a", "b", "c", "d"]}]}
+    picks = [p["c"] for p in sw.parameter_sets(sw.load_sweep(doc))]
+    for option in "abcd":  # binomial(N, 1/4): ± 4 standard deviations
+        assert picks.count(option) == pytest.approx(N / 4, abs=4 * (N * 3 / 16) ** 0.5)
+
+
+def test_derived_fields_are_the_expressions_of_the_axes_values():
+    doc = {"base": "hover",
+           "axes": [{"name": "speed", "values": [0.1, 0.4]},
+                    {"name": "angle", "values": [0.0, 90.0]}],
+           "derived": {"wind.gusts": "[{'kind': 'step', 'start': 0.05, 'velocity': "
+                                     "[speed * cos(radians(angle)), "
+                                     "speed * sin(radians(angle)), 0]}]",
+                       "controller.forward_velocity.setpoint": "2 * speed"}}
+    points = sw.plan(sw.load_sweep(doc))
+    for p, (speed, angle) in zip(points, [(0.1, 0), (0.1, 90), (0.4, 0), (0.4, 90)],
+                                 strict=True):
+        gust = p.document["wind"]["gusts"][0]
+        a = math.radians(angle)
+        assert gust["kind"] == "step" and gust["start"] == 0.05
+        np.testing.assert_allclose(gust["velocity"], [speed * math.cos(a),
+                                                      speed * math.sin(a), 0], atol=1e-15)
+        assert p.document["controller"]["forward_velocity"]["setpoint"] == \
+            pytest.approx(2 * speed)
+
+
+def test_editing_one_axis_value_changes_only_the_points_that_use_it():
+    """Resume reruns a point whose id changed: ids are of the point's scenario, so an
+    edit of one grid value renews that value's points and keeps the rest."""
+    doc = {"base": "hover", "set": {"duration": 0.1},
+           "axes": [{"field": "controller.forward_velocity.setpoint", "values": [0.1, 0.2]},
+                    {"field": "wind.steady", "values": [[0, 0, 0], [0, 0.1, 0]]}],
+           "metrics": {"z": {"kind": "rms", "signal": "z"}}}
+    before = {tuple(map(str, p.params.values())): p.id for p in sw.plan(sw.load_sweep(doc))}
+    doc["axes"][0]["values"] = [0.1, 0.3]
+    after = {tuple(map(str, p.params.values())): p.id for p in sw.plan(sw.load_sweep(doc))}
+    kept = set(before.values()) & set(after.values())
+    assert kept == {before[("0.1", "[0, 0, 0]")], before[("0.1", "[0, 0.1, 0]")]}
+    doc["metrics"]["z"]["signal"] = "x"  # another metric: every point is new
+    assert not set(after.values()) & {p.id for p in sw.plan(sw.load_sweep(doc))}
