@@ -6,7 +6,9 @@ free loopback port:
 (b) ``GET /state`` latency (p50, p99) from one client while the session runs at `max`
     (target p99 ≤ 20 ms);
 (c) the interactive session's real-time factor at `max` alone and with a headless run
-    going in its worker process (two processes on two cores).
+    going in its worker process (two processes on two cores);
+(d) slow motion: the real-time factor achieved at speed 0.05 over the one asked (the
+    pacer's claim is ±2 %: never faster, slower only on a loaded machine).
 
     python -m flycore.benchmarks.server      (or `flycore bench --json`, key "server")
 """
@@ -89,6 +91,10 @@ def bench_server(repeats: int = 3, advance: float = 1.0, latency_requests: int =
                 time.sleep(0.005)
             latency.sort()
             alone = [_session_rtf(api, 2.0) for _ in range(repeats)]
+            api.put("/sim/speed", json={"speed": SLOW})
+            time.sleep(0.3)
+            slow = [_session_rtf(api, 2.0) / SLOW for _ in range(repeats)]
+            api.put("/sim/speed", json={"speed": "max"})
             run = api.post("/runs", json={"preset": "hover", "duration": 600}).json()
             while api.get(f"/runs/{run['id']}").json()["status"] != "running":
                 time.sleep(0.1)
@@ -110,6 +116,7 @@ def bench_server(repeats: int = 3, advance: float = 1.0, latency_requests: int =
         "state_latency_p99_ms": constant(q[98], u["state_latency_p99_ms"]),
         "state_requests": constant(len(latency), u["state_requests"]),
         "session_rtf_alone": summarise(alone, u["session_rtf_alone"]),
+        "slow_motion_ratio": summarise(slow, u["slow_motion_ratio"]),
         "session_rtf_beside_run": summarise(beside, u["session_rtf_beside_run"]),
     }
 
@@ -117,7 +124,9 @@ def bench_server(repeats: int = 3, advance: float = 1.0, latency_requests: int =
 UNITS = {"advance_served_rtf": "× real time", "advance_headless_rtf": "× real time",
          "advance_ratio": "served / headless", "state_latency_p50_ms": "ms",
          "state_latency_p99_ms": "ms", "state_requests": "count",
-         "session_rtf_alone": "× real time", "session_rtf_beside_run": "× real time"}
+         "session_rtf_alone": "× real time", "session_rtf_beside_run": "× real time",
+         "slow_motion_ratio": "achieved / asked at 0.05×"}
+SLOW = 0.05  # × real time: the slow motion that shows a 200 Hz wingbeat beating (viewer)
 
 
 if __name__ == "__main__":

@@ -302,3 +302,83 @@ def test_export_and_video_draw_a_recording_in_the_scenario_its_provenance_names(
     assert cli._recording_scenario(path, None, ["scene_motion.yaw_rate=3"]
                                    ).scene_motion.yaw_rate == 3
     assert cli._recording_scenario(path, "hover", []).name == "hover"
+
+
+# --- each REST mutation, one at a time: logged, replayed, and its effect reproduced ------------
+
+MUTATIONS = {
+    # name: (method, path, body, the change logged (op, path), a column it moves)
+    "wind": ("put", "/wind", {"steady": [0.0, 0.5, 0.0]}, ("set", "wind.steady"), "force_y"),
+    "gust": ("post", "/gusts", {"kind": "step", "velocity": [0.0, 0.0, -0.5]},
+             ("set", "wind.gusts"), "force_z"),
+    "gains": ("patch", "/gains", {"angular_rate": {"gain_pitch": 0.0}}, ("set", "controller"),
+              "stroke_mean"),
+    "pulse": ("post", "/perturbations", {"axis": "roll", "torque": 2e-9},
+              ("set", "perturbations"), "roll_rate"),
+    # a reset's effect: the recording is the flight since it, 20 ms from t = 0
+    "reset": ("post", "/sim/reset", None, ("reset", None), None),
+}
+
+
+@pytest.mark.parametrize("name", MUTATIONS)
+def test_each_live_change_is_logged_and_a_rerun_reproduces_its_effect(server, tmp_path, name):
+    """After 10 ms of hover one change, then 20 ms more: the recording's provenance logs
+    it at the step it was made (400 at dt = 25 µs), `--from` reruns the recording to the
+    same data, and that data is not the unchanged flight's — so the rerun redid it."""
+    client, _ = server
+    method, path, body, logged, column = MUTATIONS[name]
+    assert client.post("/scenario", json={"preset": "hover",
+                                          "overrides": {"duration": 1.0}}).status_code == 200
+    client.post("/sim/advance", json={"duration": 0.01})
+    r = getattr(client, method)(path, **({"json": body} if body is not None else {}))
+    assert r.status_code < 300, r.text
+    client.post("/sim/advance", json={"duration": 0.02})
+    live = tmp_path / "live.parquet"
+    live.write_bytes(client.get("/recording", params={"format": "parquet"}).content)
+    changes = provenance.read(live)["changes"]
+    assert [(c["op"], c.get("path")) for c in changes] == [logged]
+    assert changes[0]["step"] == 400
+
+    rerun, plain = tmp_path / "rerun.parquet", tmp_path / "plain.parquet"
+    assert cli.main(["run", "--from", str(live), "--out", str(rerun)]) == 0
+    assert_same_data(data_of(live), data_of(rerun))
+    assert cli.main(["run", "hover", "--duration", "0.03", "--out", str(plain)]) == 0
+    ours, unchanged = data_of(rerun), data_of(plain)
+    if column is None:
+        assert ours["t"][0] == 0.0 and ours["t"][-1] == pytest.approx(0.02)
+        assert unchanged["t"][-1] == pytest.approx(0.03)
+        return
+    n = min(len(ours["t"]), len(unchanged["t"]))
+    moved = np.abs(ours[column][:n] - unchanged[column][:n])
+    print(f"{name}: largest change of {column} {moved.max():.3g}")
+    assert moved.max() > 0, f"{name} left {column} as the unchanged flight has it"
+
+
+def test_deleting_a_gust_is_logged_and_the_rerun_flies_without_it(server, tmp_path):
+    client, _ = server
+    client.post("/scenario", json={"preset": "hover", "overrides": {"duration": 1.0}})
+    gust = client.post("/gusts", json={"kind": "step", "velocity": [0.0, 0.5, 0.0]}).json()
+    client.post("/sim/advance", json={"duration": 0.01})
+    assert client.delete(f"/gusts/{gust['id']}").status_code == 204
+    client.post("/sim/advance", json={"duration": 0.01})
+    live = tmp_path / "live.parquet"
+    live.write_bytes(client.get("/recording", params={"format": "parquet"}).content)
+    record = provenance.read(live)
+    assert [(c["op"], c["path"], c["step"]) for c in record["changes"]] == [
+        ("set", "wind.gusts", 0), ("set", "wind.gusts", 400)]
+    assert record["changes"][1]["value"] == [] and record["scenario"]["wind"]["gusts"] == []
+    rerun = tmp_path / "rerun.parquet"
+    assert cli.main(["run", "--from", str(live), "--out", str(rerun)]) == 0
+    assert_same_data(data_of(live), data_of(rerun))
+
+
+def test_loading_a_scenario_starts_a_new_log_from_its_document(server, tmp_path):
+    client, _ = server
+    client.post("/scenario", json={"preset": "hover"})
+    client.patch("/gains", json={"forward_velocity": {"setpoint": 0.2}})
+    client.post("/scenario", json={"preset": "forward_step", "overrides": {"duration": 1.0}})
+    client.post("/sim/advance", json={"duration": 0.01})
+    record = client.get("/recording/provenance").json()
+    assert record["changes"] == []
+    assert record["initial_scenario"] == scn.load(
+        "forward_step", duration=1.0).model_dump(mode="json")

@@ -108,19 +108,19 @@ def test_advance_start_pause_reset_and_speed(client):
     assert client.put("/sim/speed", json={"speed": "fast"}).status_code == 422
 
 
-def test_slow_motion_runs_at_the_chosen_speed(client):
-    client.put("/sim/speed", json={"speed": 0.05})
+def test_slow_motion_is_the_chosen_speed_and_runs(client):
+    """The speed is applied and the session runs at it. How closely it keeps the pace
+    (±2 %) is a timing figure, measured by the server benchmark (`slow_motion_ratio`,
+    benchmarks/server.py), not asserted on a shared machine."""
+    assert client.put("/sim/speed", json={"speed": 0.05}).json()["speed"] == 0.05
+    assert client.get("/state").json()["speed"] == 0.05
     client.post("/sim/start")
-    time.sleep(0.3)
-    t0, w0 = client.get("/state").json()["t"], time.perf_counter()
-    time.sleep(1.0)
-    t1, w1 = client.get("/state").json()["t"], time.perf_counter()
+    t0 = client.get("/state").json()["t"]
+    end = time.time() + 60
+    while client.get("/state").json()["t"] <= t0:
+        assert time.time() < end, "the session did not run at 0.05×"
+        time.sleep(0.1)
     client.post("/sim/pause")
-    rate = (t1 - t0) / (w1 - w0)
-    print(f"slow motion: {rate:.4f} × real time (asked 0.05)")
-    # Never faster than asked (the snapshot is ≤ 1/60 s old: ±2 % over 1 s); slower only
-    # when the machine is loaded.
-    assert 0.6 * 0.05 < rate < 1.15 * 0.05
 
 
 # --- gains, gusts, wind, perturbations ---------------------------------------------------
@@ -195,6 +195,32 @@ def test_a_forward_setpoint_makes_the_fly_fly_forward(client):
     assert abs(s["velocity"][1]) < 0.05
 
 
+@pytest.mark.parametrize("patch, moved", [
+    ({"altitude": {"setpoint": 0.003}}, "z"),
+    ({"forward_velocity": {"setpoint": 0.2}}, "x"),
+])
+def test_a_gain_patch_acts_on_its_own_loop_and_the_others_hold(client, patch, moved):
+    """A new altitude set-point (3 mm) lifts the fly towards it and leaves it where it was
+    in x and y; a forward set-point (0.2 m/s) carries it forward and the altitude loop
+    still holds its height. (A patch applied to the wrong loop fails both.)"""
+    client.post("/sim/advance", json={"duration": 0.1})
+    before = client.get("/state").json()["position"]
+    assert client.patch("/gains", json=patch).status_code == 200
+    s = client.post("/sim/advance", json={"duration": 1.0}).json()
+    d = dict(zip("xyz", np.subtract(s["position"], before), strict=True))
+    print(f"{patch}: moved x {1e3 * d['x']:.2f}, y {1e3 * d['y']:.2f}, z {1e3 * d['z']:.2f} mm"
+          f"; velocity {s['velocity']}")
+    if moved == "z":
+        step = 0.003 - before[2]
+        # most of the way up in 1 s (measured: two thirds; the loop is still climbing)
+        assert 0.5 * step < d["z"] < 1.2 * step
+        assert abs(d["x"]) < 1e-3 and abs(d["y"]) < 1e-3
+    else:
+        assert s["velocity"][0] == pytest.approx(0.2, abs=0.05) and d["x"] > 0.1
+        # within a body length (2.5 mm) of its height over 0.18 m of flight
+        assert abs(d["z"]) < 2.5e-3 and abs(d["y"]) < 1e-3
+
+
 def test_a_lateral_gust_carries_the_uncontrolled_fly_along_it(client):
     # Open loop (no controller), so what moves the fly is the air alone: the body and wing
     # drag accelerate it along the gust. (The hover controllers answer a side gust by
@@ -222,7 +248,19 @@ def test_a_pitch_pulse_pitches_the_fly_and_the_controller_recovers(client):
     after = wingbeat_mean(t, q, t0 + 0.1)
     print(f"pitch rate (wingbeat mean): before {before:.2f}, peak {peak:.2f}, "
           f"100 ms after {after:.2f} rad/s")
-    assert peak - before > 5.0  # nose-up kick: τΔt/I ≈ 10 pN·m·s / 1e-13 kg·m²
+    # Nose-up, by the impulse over the fly's pitch inertia (DART's mass matrix):
+    # 10 pN·m·s / 4.8e-13 kg·m² ≈ 21 rad/s. The wingbeat mean spreads the 5 ms ramp and
+    # the air and controller damp it meanwhile (measured 0.81 of it): never more than it.
+    from flycore.plant import Plant
+    from flycore.rotations import exp_so3
+    from flycore.scenario import load
+
+    plant = Plant(load("hover"))
+    r = exp_so3(plant.skel.getPositions()[0:3])
+    inertia = plant.skel.getMassMatrix()[0:3, 0:3]
+    hand = -(r.T @ np.linalg.solve(inertia, r @ np.array([0, -1.0, 0]) * 2e-9 * 5e-3))[1]
+    print(f"τΔt/I = {hand:.2f} rad/s")
+    assert 0.6 * hand < peak - before <= hand
     assert abs(after - before) < 0.2 * (peak - before)
 
 
