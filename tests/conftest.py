@@ -17,7 +17,7 @@ from flycore.simulation import Simulation
 # against), then these one at a time, since they measure or depend on a machine that is not shared.
 SYSTEM = {"test_viewer_browser.py", "test_server_soak.py", "test_server_fuzz.py",
           "test_server_load.py", "test_server_live.py", "test_packaging.py",
-          "test_docker_image.py"}
+          "test_docker_image.py", "test_viewer_controls.py"}
 
 
 def pytest_collection_modifyitems(items):
