@@ -28,14 +28,19 @@ def test_every_request_is_served_under_load_and_a_stalled_stream_holds_nothing(s
     server.api.post("/sim/pause")
     print(f"{r['requests']} requests, {len(r['failures'])} failures, /state p50 "
           f"{r['state_p50_ms']:.1f} ms, p99 {r['state_p99_ms']:.1f} ms; SSE events "
-          f"{r['sse_events']}; viewer messages {r['viewer_messages']}; real-time factor "
+          f"{r['sse_events']}; viewer messages {r['viewer_messages']} "
+          f"({[round(m / r['seconds']) for m in r['viewer_messages']]} a second); "
+          "real-time factor "
           f"{r['rtf_unloaded']:.2f} unloaded, "
           f"{r['rtf_loaded']:.2f} loaded ({r['rtf_ratio']:.0%})")
     assert not r["failures"], r["failures"][:5]
     assert r["requests"] > 0.8 * POLLERS * POLL_HZ * (r["seconds"] - 1.0)
     assert all(e >= 0.8 * 20 * (r["seconds"] - 1.0) for e in r["sse_events"])
-    # each viewer connection got the stream: poses at ≥ 30 Hz (server/viewer.py), so at
-    # least 10 messages a second even when the machine is loaded
+    # Each viewer connection was served the stream. The pose rate itself (POSE_HZ = 40
+    # in server/viewer.py) is a speed on a shared machine, printed here and measured by
+    # benchmarks/load.py, not asserted: this is a floor — a stream that stalls or stops
+    # fails it — far below the rate so a loaded machine passes. What the poses show is
+    # proved by tests/test_viewer_controls.py.
     assert len(r["viewer_messages"]) == VIEWERS
     assert all(m >= 10 * (r["seconds"] - 1.0) for m in r["viewer_messages"])
     assert r["rtf_loaded"] > 0  # the session kept running beside the load

@@ -175,3 +175,45 @@ def test_the_drawn_pose_is_the_simulations_at_that_time(live):
         got = _matrix(viewer.pose(f"{name}/wing{k}")[1])
         err = math.acos(np.clip((np.trace(got.T @ want_wings[k]) - 1) / 2, -1, 1))
         assert err < 1e-5, (k, err)
+
+
+def test_replay_draws_the_recorded_row_at_the_timeline_cursor(live):
+    """A finished run opened in the Replay tab; the timeline set to 40 ms and then 10 ms
+    draws the fly at the run's recorded position and attitude at those rows."""
+    import io
+    import time
+
+    api, viewer = live
+    run = api.post("/runs", json={"preset": "hover", "duration": 0.05}).json()
+    end = time.time() + 120
+    while api.get(f"/runs/{run['id']}").json()["status"] != "done":
+        assert time.time() < end
+        time.sleep(0.2)
+    text = api.get(f"/runs/{run['id']}/recording", params={"format": "csv"}).text
+    names = text.splitlines()[0].split(",")
+    rows = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1)
+    col = {n: rows[:, i] for i, n in enumerate(names)}
+    viewer.click("Refresh list")
+    viewer.wait_for(lambda: run["id"] in viewer.control("Recording")[1]["props"]["options"],
+                    30, "the run in the list")
+    viewer.set_value("Recording", run["id"])
+    viewer.click("Open")
+    viewer.wait_for(lambda: not viewer.control("Time (s)")[1]["props"]["disabled"], 30,
+                    "the timeline")
+    try:
+        for t in (0.04, 0.01):
+            viewer.set_value("Time (s)", t)
+            i = int(np.argmin(np.abs(col["t"] - t)))
+            want = 1e3 * np.array([col["x"][i], col["y"][i], col["z"][i]])
+
+            def at_row(want=want):
+                fly = [n for n in viewer.nodes if n.endswith("/fly")]
+                return len(fly) == 1 and np.allclose(viewer.pose(fly[0])[0], want, atol=1e-6)
+
+            viewer.wait_for(at_row, 30, f"the replayed pose at {t} s")
+            fly = next(n for n in viewer.nodes if n.endswith("/fly"))
+            nose = _matrix(viewer.pose(fly)[1])[:, 0]
+            assert math.asin(nose[2]) == pytest.approx(col["pitch"][i], abs=1e-6)
+            assert math.atan2(nose[1], nose[0]) == pytest.approx(col["yaw"][i], abs=1e-6)
+    finally:
+        viewer.click("Back to live")
