@@ -60,10 +60,32 @@ def test_linear_pitch_mode_matches_a_nonlinear_open_loop_run(hover_model):
     assert abs(fit.real / lin.real - 1.0) == pytest.approx(0.05, abs=0.005)
 
 
-def test_analyse_command_prints_modes_and_margins(capsys):
+def test_analyse_command_prints_modes_and_margins(hover_model, capsys):
+    """The printed figures are the model's and consistent by hand: each mode's |λ|, f and
+    ζ from its printed real and imaginary parts, the pitch mode's doubling time ln 2 / σ,
+    and the minimum damping ratio that of the least damped closed-loop mode."""
+    import re
+
     assert main(["analyse", "hover"]) == 0
     out = capsys.readouterr().out
-    assert "pitch mode" in out and "minimum damping ratio" in out and "phase margin" in out
+    assert "phase margin" in out
+    modes = re.findall(r"^ +(-?[\d.]+) +([+-][\d.]+)i +\|λ\| +([\d.]+)/s +f +([\d.]+) Hz +"
+                       r"ζ +(-?[\d.]+)$", out, flags=re.M)
+    assert len(modes) >= 14
+    for re_, im, mag, f, zeta in (tuple(map(float, m)) for m in modes):
+        assert mag == pytest.approx(math.hypot(re_, im), abs=0.01)
+        assert f == pytest.approx(abs(im) / (2 * math.pi), abs=0.01)
+        assert zeta == pytest.approx(-re_ / math.hypot(re_, im), abs=1e-3)
+    sigma, _, ms = map(float, re.search(
+        r"pitch mode \+([\d.]+) ± ([\d.]+)i /s: doubling in (\d+) ms", out).groups())
+    assert ms == pytest.approx(1e3 * math.log(2) / sigma, abs=1)
+    closed = out.split("closed-loop modes")[1].split("loop margins")[0]
+    zetas = [float(z) for z in re.findall(r"ζ +(-?[\d.]+)$", closed, flags=re.M)]
+    stated = float(re.search(r"minimum damping ratio ζ = ([\d.]+)", out).group(1))
+    assert stated == min(zetas)
+    ev = analysis.closed_loop(hover_model, load("hover")).eigenvalues
+    ev = ev[np.abs(ev) > 1e-6]
+    assert stated == pytest.approx(min(-ev.real / np.abs(ev)), abs=5e-4)
 
 
 # The P law of Eq. 30 with the gains the `*_paper` presets had before the rate lead

@@ -109,13 +109,49 @@ def test_two_by_two_gust_sweep_orders_the_losses_and_marks_the_tumble(gust_resul
     assert seen[0] == (0, 5, 0) and seen[-1] == (5, 5, 0)
 
 
-def test_plot_sweep_draws_a_heat_map_and_a_line(gust_results, capsys):
-    out = gust_results[0]
+def test_plot_sweep_draws_a_heat_map_and_a_line(gust_results, capsys, monkeypatch):
+    """What is drawn, captured at matplotlib's calls: the heat map's cells are the mean
+    metric of the points that ran ok at each (amplitude, elevation) — the tumbling extra
+    point left out of its cell — and the line is the mean over elevations per amplitude,
+    both computed here from the results table."""
+    import matplotlib.axes
+
+    drawn = {}
+    real_mesh, real_plot = matplotlib.axes.Axes.pcolormesh, matplotlib.axes.Axes.plot
+
+    def mesh(self, *args, **kw):  # the first call; the colour bar draws with it too
+        drawn.setdefault("grid", np.ma.filled(args[2], np.nan))
+        return real_mesh(self, *args, **kw)
+
+    def plot(self, *args, **kw):
+        drawn.setdefault("lines", {})[kw.get("label")] = (np.asarray(args[0]),
+                                                          np.asarray(args[1]))
+        return real_plot(self, *args, **kw)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "pcolormesh", mesh)
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot", plot)
+    out, _, table, _ = gust_results
+    ok = np.array(table["status"]) == "ok"
+    amp, elev = np.array(table["amplitude"], float), np.array(table["elevation"], float)
+
+    def mean(metric, **where):
+        sel = ok.copy()
+        for col, v in where.items():
+            sel &= {"amplitude": amp, "elevation": elev}[col] == v
+        return float(np.mean(np.array(table[metric], float)[sel]))
+
     assert cli.main(["plot-sweep", str(out), "--metric", "altitude_loss"]) == 0
     heat = Path(capsys.readouterr().out.strip())
+    by_hand = [[mean("altitude_loss", amplitude=a, elevation=e) for a in (0.1, 0.4)]
+               for e in (-90, 0)]  # rows: elevation ascending; columns: amplitude
+    np.testing.assert_allclose(drawn["grid"], by_hand, rtol=1e-12)
     line = out / "line.png"
     assert cli.main(["plot-sweep", str(out), "--metric", "drift", "--axes", "amplitude",
                      "--png", str(line)]) == 0
+    keys, means = drawn["lines"]["mean"]
+    assert list(keys) == [0.1, 0.4]
+    np.testing.assert_allclose(means, [mean("drift", amplitude=a) for a in (0.1, 0.4)],
+                               rtol=1e-12)
     for png in (heat, line):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert cli.main(["plot-sweep", str(out), "--metric", "lift"]) == 2
