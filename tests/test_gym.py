@@ -171,7 +171,9 @@ def test_hover_rewards_staying_put_and_ends_beyond_two_centimetres():
     """1 − d / 2 cm a step, d the distance from the start: drifting at 0.7 m/s the fly is
     0.7 mm further each 1 ms step, and past 2 cm after 28.6 ms — the 29th step ends it."""
     v = np.array([0.42, 0.0, -0.56])  # |v| = 0.7 m/s, forward and down
-    env = flycore.gym.HoverEnv(duration=0.1, scenario=_scripted("hover", v))
+    doc = _scripted("hover", v)
+    doc["initial"]["position"] = [0.01, -0.02, 0.05]  # the start, not the world origin
+    env = flycore.gym.HoverEnv(duration=0.1, scenario=doc)
     env.reset(seed=0)
     for n in range(1, 40):
         _, reward, terminated, truncated, info = env.step(np.zeros(5))

@@ -108,9 +108,13 @@ def test_a_gradual_front_rises_as_one_minus_cosine_across_its_width(normal):
         assert w.velocity(0.0, point + d * n)[2] == pytest.approx(want, abs=1e-12), d
 
 
+AWAY = (0.01, -0.02, 0.05)  # m: a body position off the world origin
+
+
 def _mean_side_force(wind: dict) -> float:
-    """Mean force_y (N) on the tethered fly over its second and third wingbeats."""
-    plant = Plant(Scenario(tethered=True, wind=wind))
+    """Mean force_y (N) on the fly, tethered at AWAY, over its second and third
+    wingbeats."""
+    plant = Plant(Scenario(tethered=True, wind=wind, initial={"position": AWAY}))
     period = 1 / plant.frequency
     plant.step(round(period / plant.dt))
     n = round(2 * period / plant.dt)
@@ -125,7 +129,7 @@ def test_the_plant_feels_a_spatial_front_where_its_body_is():
     """The loop evaluates the field at the body's centre of mass: with a horizontal front
     (normal +z) 1 mm above the fly it flies in still air; 1 mm below, in the stream — the
     same side force as a steady wind of the stream's velocity."""
-    z = Scenario(tethered=True).initial.position[2]
+    z = AWAY[2]
     still, steady = _mean_side_force({}), _mean_side_force({"steady": (0, 0.5, 0)})
     assert abs(steady - still) > 1e-7  # a 0.5 m/s side wind is felt
 
