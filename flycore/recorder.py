@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -23,12 +24,11 @@ class Recorder:
         self.columns = list(columns)
         self.index = {c: i for i, c in enumerate(self.columns)}
         self.window = window
-        # A window is allocated and touched at once (NaN), so a live session's memory is
-        # what it will stay at, and growth after start means a leak.
-        self._data = (np.full((window, len(self.columns)), np.nan) if window
-                      else np.empty((1024, len(self.columns))))
-        self._n = 0  # rows ever appended
-        self._start = 0  # ring-buffer start (bounded mode)
+        # Rows are allocated as they come (doubling), a window's up to its size and then
+        # reused as a ring: a live session asks for no memory it has not recorded yet.
+        self._data = np.empty((min(window, 1024) if window else 1024, len(self.columns)))
+        self._n = 0  # rows ever appended (the next row's absolute index)
+        self._lo = 0  # absolute index of the oldest row kept
 
     @classmethod
     def from_array(cls, columns: list[str], data: np.ndarray) -> Recorder:
@@ -36,21 +36,23 @@ class Recorder:
         Parquet recording, so that it saves exactly as the original would."""
         rec = cls(columns)
         rec._data = np.array(data, dtype=float, copy=True).reshape(-1, len(columns))
-        rec._n = rec._data.shape[0]
+        rec._n, rec._lo = rec._data.shape[0], 0
         return rec
 
     def __len__(self) -> int:
-        return min(self._n, self.window) if self.window else self._n
+        return self._n - self._lo
 
     def append(self, row: np.ndarray) -> None:
         """Append one row (values in `columns` order)."""
-        if self.window:
-            self._data[self._n % self.window] = row
-        else:
-            if self._n == self._data.shape[0]:
-                self._data = np.concatenate([self._data, np.empty_like(self._data)])
-            self._data[self._n] = row
+        cap = self._data.shape[0]
+        if self._n >= cap and (not self.window or cap < self.window):
+            grown = 2 * cap if not self.window else min(2 * cap, self.window)
+            self._data = np.concatenate([self._data, np.empty((grown - cap,
+                                                                len(self.columns)))])
+        self._data[self._n % self._data.shape[0]] = row
         self._n += 1
+        if self.window and self._n - self._lo > self.window:
+            self._lo += 1  # the ring's oldest row was just overwritten
 
     def rows_since(self, n: int) -> np.ndarray:
         """Rows appended after the first n (an unbounded recorder; a view, not a copy) —
@@ -61,10 +63,11 @@ class Recorder:
 
     def array(self) -> np.ndarray:
         """All kept rows, oldest first, as an (n, columns) array (a copy)."""
-        if not self.window or self._n <= self.window:
-            return self._data[: len(self)].copy()
-        k = self._n % self.window
-        return np.concatenate([self._data[k:], self._data[:k]])
+        cap = self._data.shape[0]
+        a, b = self._lo % cap, self._n % cap
+        if self._n - self._lo < cap and a <= b:  # not wrapped (or empty)
+            return self._data[a:a + len(self)].copy()
+        return np.concatenate([self._data[a:], self._data[:b]])
 
     def __getitem__(self, column: str) -> np.ndarray:
         return self.array()[:, self.index[column]]
@@ -74,8 +77,10 @@ class Recorder:
         return {c: a[:, i] for i, c in enumerate(self.columns)}
 
     def truncate(self, n: int) -> None:
-        """Forget rows appended after the first n (to restore a snapshot)."""
+        """Forget rows appended after the first n (to restore a snapshot). A ring keeps
+        only those of the first n it still holds: rows it has overwritten are gone."""
         self._n = min(self._n, n)
+        self._lo = min(self._lo, self._n)
 
     def kept_columns(self, data: np.ndarray | None = None) -> list[str]:
         """The columns a file gets: those with a value in at least one row (of `data`,
@@ -106,18 +111,40 @@ class Recorder:
         if since is not None:
             data = data[data[:, self.index["t"]] >= since]
         columns = self.kept_columns(data)
-        a = data[:, [self.index[c] for c in columns]] + 0.0  # −0.0 + 0.0 = 0.0
-        if path.suffix == ".csv":
-            np.savetxt(path, a, delimiter=",", header=",".join(columns), comments="",
-                       fmt="%.10g")
-            if provenance is not None:
-                prov.write_sidecar(path, provenance)
-        else:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
+        a = data[:, [self.index[c] for c in columns]]  # a copy (fancy indexing)
+        a += 0.0  # −0.0 + 0.0 = 0.0, in place: a full live ring is ~100 MB a copy
+        # Written whole under a temporary name, synced, then renamed: a crash or a full
+        # disk leaves the old file (or none), never half a recording.
+        part = path.with_name(f".{path.stem}.part{path.suffix}")
+        try:
+            if path.suffix == ".csv":
+                np.savetxt(part, a, delimiter=",", header=",".join(columns), comments="",
+                           fmt="%.10g")
+            else:
+                import pyarrow as pa
+                import pyarrow.parquet as pq
 
-            table = pa.table({c: a[:, i] for i, c in enumerate(columns)})
-            if provenance is not None:
-                table = prov.attach(table, provenance)
-            pq.write_table(table, path)
+                table = pa.table({c: a[:, i] for i, c in enumerate(columns)})
+                if provenance is not None:
+                    table = prov.attach(table, provenance)
+                pq.write_table(table, part)
+            replace_synced(part, path)
+        except BaseException:
+            part.unlink(missing_ok=True)
+            raise
+        if path.suffix == ".csv" and provenance is not None:
+            prov.write_sidecar(path, provenance)
         return data.shape[0]
+
+
+def replace_synced(part: Path, path: Path) -> None:
+    """Rename a fully written file over `path` durably: its data synced first, then the
+    rename, then the folder (so a power loss leaves the old file or the new one)."""
+    with open(part, "rb+") as f:
+        os.fsync(f.fileno())
+    os.replace(part, path)
+    fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)

@@ -33,7 +33,7 @@ from flycore.wind import Gust
 from . import board as bd
 from . import schemas as sc
 from .access import Access
-from .runs import FINISHED, RunManager
+from .runs import FINISHED, CorruptRun, RunManager
 from .session import CommandError, Session, scenario_error
 from .sweeps import SweepManager
 from .viewer_proxy import mount_viewer_proxy
@@ -89,17 +89,14 @@ def check_tables(document: dict, overrides: dict, files_dir: Path) -> None:
 
 def check_cost(scenario: scn.Scenario) -> None:
     """A headless run from a client may not ask for more work or memory than a server
-    can give: its physics steps and recorded rows are bounded."""
-    steps = scenario.duration / scenario.dt
-    rows = scenario.duration / scenario.record.interval
-    if steps > sc.MAX_STEPS:
-        raise CommandError(422, f"duration: {scenario.duration} s at dt = {scenario.dt} s is "
-                           f"{steps:.3g} physics steps; a run may take at most "
-                           f"{sc.MAX_STEPS:.3g}", "duration")
-    if rows > sc.MAX_ROWS:
-        raise CommandError(422, f"record.interval: {scenario.duration} s every "
-                           f"{scenario.record.interval} s is {rows:.3g} rows; a run may "
-                           f"record at most {sc.MAX_ROWS:.3g}", "record.interval")
+    can give: its work (physics steps and vision frames) and recorded rows are bounded
+    (server/cost.py, the same estimate as for live loads)."""
+    from .cost import CostError, check_run
+
+    try:
+        check_run(scenario)
+    except CostError as err:
+        raise CommandError(422, str(err), err.field) from None
 
 
 def build_document(req: sc.ScenarioRequest, files_dir: Path,
@@ -132,6 +129,8 @@ def build_document(req: sc.ScenarioRequest, files_dir: Path,
 
 def state_document(session: Session) -> dict:
     values, meta = session.read()
+    if not session.alive:  # the last snapshot of a session that died: say so
+        meta = {**meta, "status": "stopped", "reason": session.health()["detail"]}
     s = bd.signals(values)
     speed = float(bd.field(values, "speed")[0])
     c = {k: _clean(v) for k, v in s.items()}
@@ -182,6 +181,10 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
         return JSONResponse(status_code=err.status,
                             content={"detail": err.message, "field": err.field})
 
+    @app.exception_handler(CorruptRun)
+    async def _corrupt_run(request: Request, err: CorruptRun):
+        return JSONResponse(status_code=409, content={"detail": str(err), "field": None})
+
     @app.exception_handler(RequestValidationError)
     async def _validation_error(request: Request, err: RequestValidationError):
         errors = err.errors()
@@ -197,12 +200,16 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     headless = APIRouter(tags=["runs"], responses=ERRORS)
     files = APIRouter(tags=["files"], responses=ERRORS)
 
-    @meta.get("/health", response_model=sc.Health)
+    @meta.get("/health", response_model=sc.Health, responses={503: {"model": sc.Health}})
     def health():
-        """Liveness and version (answers while the session runs, pauses or has diverged)."""
-        alive = session.process.is_alive()
-        return {"status": "ok", "version": flycore.__version__,
-                "session": "alive" if alive else "stopped"}
+        """Liveness and version: 200 ``ok`` while the session process is alive (running,
+        paused or diverged), 503 ``degraded`` while it is down (``restarting``, or
+        ``stopped`` when it cannot be restarted), with why."""
+        report = session.health()
+        ok = report["session"] == "alive"
+        body = {"status": "ok" if ok else "degraded", "version": flycore.__version__,
+                **report}
+        return body if ok else JSONResponse(body, status_code=503)
 
     @meta.get("/presets", response_model=list[sc.Preset])
     def presets():
@@ -395,7 +402,7 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     @headless.get("/runs/{run_id}/scenario")
     def run_scenario(run_id: str) -> dict[str, Any]:
         _run(run_id)
-        return json.loads((runs.root / run_id / "scenario.json").read_text())
+        return runs.scenario(run_id)
 
     @headless.get("/runs/{run_id}/recording")
     def run_recording(run_id: str, format: Literal["csv", "parquet"] = "csv"):
@@ -432,8 +439,7 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
             path = runs.recording(run_id)
         except FileNotFoundError:
             raise CommandError(409, f"run {run_id} has no recording yet") from None
-        document = json.loads((runs.root / run_id / "scenario.json").read_text())
-        return _viser_file(document, path, run_id, speed, fps)
+        return _viser_file(runs.scenario(run_id), path, run_id, speed, fps)
 
     @headless.get("/runs/{run_id}/video.mp4", responses={200: {"content": {"video/mp4": {}}}})
     def run_video(run_id: str,
@@ -523,10 +529,9 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
 
     @meta.get("/viewer")
     def viewer() -> dict[str, Any]:
-        """Where the 3-D viewer is: `path` on this server (relayed, behind the token), and
-        `port`, viser's own port on this host when it is open to the clients (loopback
-        only: with an access token viser listens on loopback and only `path` reaches it);
-        both null without a viewer."""
+        """Where the 3-D viewer is: `path` on this server (relayed, behind the API's
+        checks), null without a viewer; `port` (viser's own) is null: viser listens on
+        loopback and admits only the relay (SECURITY.md, F3)."""
         port = getattr(app.state, "viewer_port", None)
         direct = port is not None and getattr(app.state, "viewer_direct", True)
         return {"port": port if direct else None, "path": "/viewer/" if port else None}

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from live_server import Server
-from viser_client import ViserClient
+from viser_scene import ViserScene as ViserClient
 
 from flycore import scenario as scn
 from flycore.simulation import Simulation
@@ -24,7 +24,7 @@ HEADING = 30.0  # degrees: so that no direction is an axis of the world by accid
 def live():
     with tempfile.TemporaryDirectory() as data:
         server = Server(Path(data), "hover", viewer=True)
-        client = ViserClient(f"ws://127.0.0.1:{server.viewer_port}")
+        client = ViserClient(f"ws://127.0.0.1:{server.port}/viewer")  # the API relay
         client.start()
         client.connected.wait(60)
         assert client.error is None, client.error
