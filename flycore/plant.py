@@ -125,32 +125,85 @@ OUT_SIZE = 21
 
 
 # Layout of the packed scalar parameters `scal` and coefficient rows `coef` of
-# `plant_kernel` (packed so the kernel's call costs few argument conversions).
+# `plant_kernel`; they lead its one parameter vector `params` (`pack_parameters`).
 S_F0, S_STROKE_MEAN, S_AMPLITUDE, S_STROKE_PLANE, S_RHO, S_CR = 0, 1, 2, 3, 4, 5
 S_USE_ROT, S_USE_ADDED, S_BODY_ON, S_KP, S_KN, S_AREA, S_LENGTH = 6, 7, 8, 9, 10, 11, 12
-S_SMOOTH = 13
+S_SMOOTH, S_DT, S_WINGS, S_ELEMENTS, S_KNOTS = 13, 14, 15, 16, 17
+N_SCAL = 18
 C_LIFT, C_DRAG, C_CP, C_MOMENT_SIN, C_MOMENT_COS = 0, 1, 2, 3, 4
+N_COEF = 5 * 4
+# The kernel's mutable state, one vector `state` (`state_size`): [clock (2): wingbeat
+# phase (cycles), dt of the previous aero evaluation; modes (5); prev_speed (wings ×
+# elements); cmd (ndof); out (OUT_SIZE); element forces, element points (wings ×
+# elements × 3 each)]. Two arrays instead of sixteen: a numba call costs ≈ 0.15 µs per
+# array argument, as much as a third of the kernel's arithmetic.
+
+
+def pack_parameters(scal, coef, hinges, geom, coeffs) -> np.ndarray:
+    """One float64 vector [scal (N_SCAL), coef (5, 4), hinges (wings, 4),
+    geom (wings, 4, elements), spline coefficients (3, 4, knots)] (`unpack_parameters`)."""
+    scal = np.array(scal, dtype=float)
+    scal[S_WINGS], scal[S_ELEMENTS], scal[S_KNOTS] = geom.shape[0], geom.shape[2], coeffs.shape[2]
+    return np.concatenate([scal, np.ravel(coef), np.ravel(hinges), np.ravel(geom),
+                           np.ravel(coeffs)]).astype(float)
+
+
+def state_size(wings: int, elements: int, ndof: int) -> int:
+    return 7 + wings * elements * 7 + ndof + OUT_SIZE
+
+
+@njit(cache=True, inline="always")
+def unpack_parameters(params):
+    """Views (scal, coef, hinges, geom, coeffs) of a `pack_parameters` vector."""
+    scal = params[0:N_SCAL]
+    nw, ne, nk = int(scal[S_WINGS]), int(scal[S_ELEMENTS]), int(scal[S_KNOTS])
+    o = N_SCAL + N_COEF
+    coef = params[N_SCAL:o].reshape((5, 4))
+    hinges = params[o:o + 4 * nw].reshape((nw, 4))
+    o += 4 * nw
+    geom = params[o:o + 4 * nw * ne].reshape((nw, 4, ne))
+    o += 4 * nw * ne
+    coeffs = params[o:o + 12 * nk].reshape((3, 4, nk))
+    return scal, coef, hinges, geom, coeffs
+
+
+@njit(cache=True, inline="always")
+def unpack_state(state, wings, elements, ndof):
+    """Views (clock, modes, prev_speed, cmd, out, forces, points) of the kernel state."""
+    we = wings * elements
+    o = 7 + we
+    prev_speed = state[7:o].reshape((wings, elements))
+    cmd = state[o:o + ndof]
+    o += ndof
+    out = state[o:o + OUT_SIZE]
+    o += OUT_SIZE
+    forces = state[o:o + 3 * we].reshape((wings, elements, 3))
+    points = state[o + 3 * we:o + 6 * we].reshape((wings, elements, 3))
+    return state[0:2], state[2:7], prev_speed, cmd, out, forces, points
 
 
 @njit(cache=True)
-def plant_kernel(
-    q, dq, t, dt, clock, modes, coeffs, scal, coef, geom, hinges, prev_speed, wind_table,
-    pulses, cmd, out, forces, points,
-):
+def plant_kernel(q, dq, t, params, state, wind_table, pulses):
     """One plant step's arithmetic. Returns 0; 1 if the state is non-finite, 2 if the
     commands it computed are (the step is then not taken).
 
     q, dq : DART positions and velocities ([log R_body, p_body, wings' log R_rel] and
         [ω_body world, v_body world, wings' ω_rel in the wing frame])
-    clock : [wingbeat phase (cycles), dt of the previous aero evaluation]; updated
-    modes : (5,) deformation-mode commands (ModeCommands order)
-    coeffs : baseline spline coefficients; scal, coef : packed parameters (S_*, C_*)
-    geom : (wings, 4, elements) [r, Δr, c, x_le]; hinges : (wings, 4) [hinge (m), side]
+    t : time (s) at the start of the step
+    params : packed parameters (`pack_parameters`): scal, coef (S_*, C_*), hinges
+        (wings, 4) [hinge (m), side], geom (wings, 4, elements) [r, Δr, c, x_le],
+        baseline spline coefficients
+    state : the mutable state (`unpack_state`): clock [wingbeat phase (cycles), dt of
+        the previous aero evaluation] and prev_speed updated; modes (5,) deformation-mode
+        commands (ModeCommands order) read; the DART commands `cmd` (free joint:
+        generalised aerodynamic force [moment about the COM, force], world; wings: joint
+        velocity), `out` (OUT_*) and each wing's element forces and points written
     pulses : (n, 5) external torque pulses [start, end, τ body FLU] (flycore.perturbations)
-    Writes the DART commands `cmd` (free joint: generalised aerodynamic force
-    [moment about the COM, force], world; wings: joint velocity), `out` (OUT_*),
-    and each wing's element forces and points (`forces`, `points`: (wings, elements, 3)).
     """
+    scal, coef, hinges, geom, coeffs = unpack_parameters(params)
+    clock, modes, prev_speed, cmd, out, forces, points = unpack_state(
+        state, hinges.shape[0], geom.shape[2], q.shape[0])
+    dt = scal[S_DT]
     for i in range(q.shape[0]):
         if not (math.isfinite(q[i]) and math.isfinite(dq[i])):
             return 1
@@ -318,8 +371,9 @@ class Plant:
         )
         wp, bp = a.wing, a.body
         b = self.baseline
-        scal = np.zeros(14)
+        scal = np.zeros(N_SCAL)
         scal[S_SMOOTH] = 1.0 - math.exp(-self.dt / self.smoothing)
+        scal[S_DT] = self.dt
         scal[[S_F0, S_STROKE_MEAN, S_AMPLITUDE, S_STROKE_PLANE]] = (
             self.f0, b.stroke_mean, b.stroke_amplitude, self.stroke_plane_angle)
         scal[[S_RHO, S_CR, S_USE_ROT, S_USE_ADDED]] = (
@@ -330,7 +384,22 @@ class Plant:
         coef[C_LIFT], coef[C_DRAG] = wp.lift, wp.drag
         coef[C_CP, :2] = wp.center_of_pressure
         coef[C_MOMENT_SIN], coef[C_MOMENT_COS] = bp.moment_sin, bp.moment_cos
-        self.scal, self.coef = scal, coef
+        self.params = pack_parameters(scal, coef, self.hinges, self.geom, b.coeffs)
+        nw, ne = self.geom.shape[0], self.geom.shape[2]
+        o = N_SCAL + N_COEF
+        self.scal, self.coef = self.params[:N_SCAL], self.params[N_SCAL:o].reshape(5, 4)
+        # The kernel's state and its views (`unpack_state`), written in place only.
+        self.state_vector = np.zeros(state_size(nw, ne, self.ndof))
+        st, we = self.state_vector, nw * ne
+        self.clock, self.modes = st[0:2], st[2:7]
+        self.prev_speed = st[7:7 + we].reshape(nw, ne)
+        o = 7 + we
+        self.cmd = st[o:o + self.ndof]
+        o += self.ndof
+        self.out = st[o:o + OUT_SIZE]
+        o += OUT_SIZE
+        self.element_forces = st[o:o + 3 * we].reshape(nw, ne, 3)
+        self.element_points = st[o + 3 * we:o + 6 * we].reshape(nw, ne, 3)
         self.wind_table = self.scenario.wind.compile()
         self.pulse_table = compile_pulses(self.scenario.perturbations)
 
@@ -340,13 +409,8 @@ class Plant:
         ini = self.scenario.initial
         self.t = 0.0
         self.steps = 0
-        self.modes = np.zeros(5)
-        self.clock = np.array([ini.wing_phase, 0.0])
-        self.prev_speed = np.zeros(self.geom.shape[::2])
-        self.cmd = np.zeros(self.ndof)
-        self.out = np.zeros(OUT_SIZE)
-        self.element_forces = np.zeros(self.prev_speed.shape + (3,))
-        self.element_points = np.zeros(self.prev_speed.shape + (3,))
+        self.state_vector[:] = 0.0
+        self.clock[0] = ini.wing_phase
         self.r0 = rotation_from_euler(
             math.radians(ini.roll_deg), math.radians(ini.body_angle_deg),
             math.radians(ini.heading_deg),
@@ -445,17 +509,16 @@ class Plant:
     def set_modes(self, commands: ModeCommands) -> ModeCommands:
         """Apply deformation-mode commands, clamped to the limits; returns what was applied."""
         applied = commands.clamped(self.limits)
-        self.modes = applied.as_array()
+        self.modes[:] = applied.as_array()  # in place: a view of the kernel's state
         return applied
 
     # --- stepping ----------------------------------------------------------------
     def step(self, n: int = 1) -> None:
         """Advance n physics steps with the current mode commands."""
         skel, world = self.skel, self.world
-        fixed = (self.baseline.coeffs, self.scal, self.coef, self.geom, self.hinges,
-                 self.prev_speed, self.wind_table, self.pulse_table, self.cmd, self.out,
-                 self.element_forces, self.element_points)
-        cmd, clock, modes, dt = self.cmd, self.clock, self.modes, self.dt
+        params, state, wind, pulses = (self.params, self.state_vector, self.wind_table,
+                                       self.pulse_table)
+        cmd, dt = self.cmd, self.dt
         constrained = self.scenario.body_motion.kind != "free"
         kernel, get_q, get_dq = plant_kernel, skel.getPositions, skel.getVelocities
         set_cmd, world_step = skel.setCommands, world.step
@@ -463,7 +526,7 @@ class Plant:
         for _ in range(n):
             q = get_q()
             dq = get_dq()
-            if kernel(q, dq, steps * dt, dt, clock, modes, *fixed):
+            if kernel(q, dq, steps * dt, params, state, wind, pulses):
                 self.steps, self.t = steps, steps * dt
                 raise Divergence(self._divergence_message(q, dq))
             set_cmd(cmd)

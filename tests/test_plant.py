@@ -76,13 +76,11 @@ def test_resultant_wrench_equals_applying_every_element_force():
                  wind={"steady": (0.0, 0.4, 0.1)})
     fast, slow = Plant(s), Plant(s)
     skel, world = slow.skel, slow.world
-    b = slow.baseline
     for _ in range(100):
         fast.step(1)
         q, dq = skel.getPositions(), skel.getVelocities()
-        plant_kernel(q, dq, slow.t, slow.dt, slow.clock, slow.modes, b.coeffs, slow.scal,
-                     slow.coef, slow.geom, slow.hinges, slow.prev_speed, slow.wind_table,
-                     slow.pulse_table, slow.cmd, slow.out, slow.element_forces, slow.element_points)
+        plant_kernel(q, dq, slow.t, slow.params, slow.state_vector, slow.wind_table,
+                     slow.pulse_table)
         r_body = exp_so3(q[0:3])
         f_body, m_body = body_wrench(r_body, dq[3:6], np.array(s.wind.steady), 1.2, 0.6, 1.2,
                                      1.8e-6, 2.5e-3, slow.coef[3], slow.coef[4])
