@@ -64,10 +64,11 @@ def _plant_parts(plant: Plant, n: int) -> dict[str, float]:
         skel.setCommands(cmd)
     io = (perf() - t0) / n
     q, dq = skel.getPositions(), skel.getVelocities()
-    args = (plant.params, plant.state_vector.copy(), plant.wind_table, plant.pulse_table)
+    args = (plant.params, plant.state_vector.copy(), plant.wind_table, plant.pulse_table,
+            np.zeros((0, 6)))
     t0 = perf()
     for _ in range(n):
-        plant_kernel(q, dq, 0.0, *args)
+        plant_kernel(q, dq, 0, *args)
     kernel = (perf() - t0) / n
     return {"dart_step": bare, "dart_io": io, "kernel": kernel}
 
@@ -132,6 +133,8 @@ def breakdown(name: str, seconds: float = 0.1, repeats: int = 5) -> dict:
     sim.plant.step = _timed(sim.plant.step, totals, "plant")
     for task in sim.tasks:
         task.run = _timed(task.run, totals, task.name)
+    if sim.halteres is not None:  # run after every chunk of plant steps
+        sim._halteres = _timed(sim._halteres, totals, "halteres")
     side = Plant(load(name))
     side.step(100)
     n = round(seconds / sim.plant.dt)

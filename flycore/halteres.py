@@ -380,6 +380,51 @@ def _sample(buf, k, n_len, stride, col, t, window, order, st, ct, guard, lstsq_p
         est_out[a] = acc
 
 
+# Packed block parameters of `_run_samples` (`Halteres._prm`).
+P_AMPLITUDE, P_STROKE_PHASE, P_ST, P_CT, P_MASS, P_LENGTH, P_MD4, P_WINDOW = range(8)
+P_ORDER, P_FIT_GUARD, P_LSTSQ, P_EQ22_GUARD, P_IDEAL, P_FILTERED, P_STRIDE, P_LEN = range(8, 16)
+# The last sample's scalars (`Halteres._last`): ring head, frequency, F_L, F_R, ψ, ψ̇.
+L_HEAD, L_F, L_FL, L_FR, L_PSI, L_PSI_DOT = range(6)
+
+
+@njit(cache=True)
+def _run_samples(samples, prm, buf, last, raw_p, col, x, ad, bd, cd, dd, raw_out, est_out):
+    """Block samples, oldest first: rows [t (s), ω_x, ω_y, ω_z (rad/s, body FLU), wing
+    phase (cycles), wing frequency (Hz)] (:meth:`Halteres.step`), one compiled call for
+    a batch of them, so a batch costs no Python per sample."""
+    amplitude, st, ct = prm[P_AMPLITUDE], prm[P_ST], prm[P_CT]
+    n_len, stride = int(prm[P_LEN]), int(prm[P_STRIDE])
+    lstsq, ideal = prm[P_LSTSQ] != 0.0, prm[P_IDEAL] != 0.0
+    for i in range(samples.shape[0]):
+        t, wing_phase, wing_frequency = samples[i, 0], samples[i, 4], samples[i, 5]
+        ox, oy, oz = samples[i, 2], samples[i, 3], samples[i, 1]  # FLU → paper
+        last[L_F] = wing_frequency
+        # ψ, ψ̇ as haltere_angle
+        u = 2.0 * math.pi * wing_phase + prm[P_STROKE_PHASE] + math.pi
+        psi = amplitude * math.sin(u)
+        psi_dot = 2.0 * math.pi * wing_frequency * amplitude * math.cos(u)
+        sp, cp = math.sin(psi), math.cos(psi)
+        # Eq. 17 with Eqs. 18–19, lateral component F·n (scalar twin of
+        # lateral_coriolis_forces): F·n = −2m (ω × v)·n.
+        g = -2.0 * prm[P_MASS] * psi_dot * prm[P_LENGTH]
+        vx, vy, vz = ct * sp, cp, st * sp  # left knob, ÷ ψ̇d; right knob has −vx
+        f_l = g * (-st * (oy * vz - oz * vy) + ct * (ox * vy - oy * vx))
+        f_r = g * (st * (oy * vz - oz * vy) + ct * (ox * vy + oy * vx))
+        last[L_FL], last[L_FR], last[L_PSI], last[L_PSI_DOT] = f_l, f_r, psi, psi_dot
+        k = (int(last[L_HEAD]) + 1) % n_len
+        last[L_HEAD] = k
+        col[0], col[1], col[2] = t, psi_dot * cp, psi_dot * sp
+        col[3] = (f_l + f_r) / prm[P_MD4]
+        col[4] = (f_l - f_r) / prm[P_MD4]
+        if ideal:
+            raw_p[0], raw_p[1], raw_p[2] = ox, oy, oz
+        eq22_ref = 0.0 if lstsq else (prm[P_EQ22_GUARD] * 2.0 * math.pi * wing_frequency
+                                      * amplitude)
+        _sample(buf, k, n_len, stride, col, t, prm[P_WINDOW], int(prm[P_ORDER]), st, ct,
+                prm[P_FIT_GUARD], lstsq, eq22_ref, not ideal, raw_p, x, ad, bd, cd, dd,
+                prm[P_FILTERED] != 0.0, raw_out, est_out)
+
+
 # ---------------------------------------------------------------- block
 
 
@@ -406,7 +451,7 @@ class Halteres:
         """``stroke_phase``: δ (rad) of the wing stroke's fundamental, for ψ's antiphase
         (:func:`stroke_fundamental_phase`); 0 for a stroke ``∝ sin(2π·phase)``."""
         self.params = p = params if params is not None else HaltereParams()
-        self.stroke_phase = float(stroke_phase)
+        stroke_phase = float(stroke_phase)
         self._st, self._ct = math.sin(p.tilt), math.cos(p.tilt)
         self._md4 = 4.0 * p.knob_mass * p.stalk_length
         self._s = p.stride
@@ -417,6 +462,15 @@ class Halteres:
         ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, d), 1.0 / p.rate, method="zoh")
         self._Ad, self._Bd = np.ascontiguousarray(ad), np.ascontiguousarray(bd)
         self._Cd, self._Dd = np.ascontiguousarray(cd).ravel(), float(dd[0, 0])
+        prm = np.zeros(16)
+        prm[[P_AMPLITUDE, P_STROKE_PHASE, P_ST, P_CT, P_MASS, P_LENGTH, P_MD4, P_WINDOW]] = (
+            p.amplitude, stroke_phase, self._st, self._ct, p.knob_mass, p.stalk_length,
+            self._md4, p.window)
+        prm[[P_ORDER, P_FIT_GUARD, P_LSTSQ, P_EQ22_GUARD, P_IDEAL, P_FILTERED, P_STRIDE,
+             P_LEN]] = (p.order, p.fit_guard, p.pitch_method == "lstsq", p.eq22_guard,
+                        p.ideal, not p.ideal or p.ideal_filter, self._s, self._len)
+        self._prm = prm
+        self._one = np.zeros((1, 6))  # one sample's row, for `step`
         self.reset()
 
     def reset(self) -> None:
@@ -424,15 +478,31 @@ class Halteres:
         # Rows t, p = ψ̇cosψ, q = ψ̇sinψ, S = (F_L+F_R)/4md, D = (F_L−F_R)/4md. Each sample is
         # written twice (k and k+len) so every window is one strided view, no gather.
         self._buf = np.zeros((5, 2 * self._len))
-        self._head = -1
         self._x = np.zeros((self._Ad.shape[0], 3))  # filter state per axis (roll, pitch, yaw)
-        self._f = 0.0  # last wing frequency (Hz), for the Eq. 22 guard
         self._raw_p = np.zeros(3)  # last raw estimate, paper frame (ω_x, ω_y, ω_z)
         self._col = np.zeros(5)  # this sample's column of the ring buffer
+        # The last sample's ring head, wing frequency (Hz, for the Eq. 22 guard), F_L, F_R,
+        # ψ, ψ̇ (L_*).
+        self._last = np.zeros(6)
+        self._last[L_HEAD] = -1
         self.raw_estimate = np.zeros(3)
         self.estimate = np.zeros(3)
-        self.F_L = self.F_R = 0.0
-        self.psi = self.psi_dot = 0.0
+
+    @property
+    def stroke_phase(self) -> float:
+        """δ (rad) of the wing stroke's fundamental (settable: the packed parameters
+        follow)."""
+        return float(self._prm[P_STROKE_PHASE])
+
+    @stroke_phase.setter
+    def stroke_phase(self, value: float) -> None:
+        self._prm[P_STROKE_PHASE] = value
+
+    # The last sample's lateral Coriolis forces (N), haltere angle (rad) and rate (rad/s).
+    F_L = property(lambda self: float(self._last[L_FL]))
+    F_R = property(lambda self: float(self._last[L_FR]))
+    psi = property(lambda self: float(self._last[L_PSI]))
+    psi_dot = property(lambda self: float(self._last[L_PSI_DOT]))
 
     # ---------------------------------------------------------------- step
 
@@ -458,35 +528,20 @@ class Halteres:
             Filtered estimates ``(roll_rate, pitch_rate, yaw_rate)`` (rad/s with
             ``normalize_dc``), ``= (ω_x, −ω_y, ω_z)`` of FLU when settled.
         """
-        p = self.params
-        wx, wy, wz = float(omega_body[0]), float(omega_body[1]), float(omega_body[2])
-        ox, oy, oz = wy, wz, wx  # FLU → paper (pitch, yaw, roll)
-        self._f = wing_frequency
-        psi, psi_dot = haltere_angle(wing_phase, wing_frequency, p.amplitude, self.stroke_phase)
-        sp, cp = math.sin(psi), math.cos(psi)
-        st, ct = self._st, self._ct
-        # Eq. 17 with Eqs. 18–19, lateral component F·n (scalar twin of
-        # lateral_coriolis_forces): F·n = −2m (ω × v)·n.
-        g = -2.0 * p.knob_mass * psi_dot * p.stalk_length
-        vx, vy, vz = ct * sp, cp, st * sp  # left knob, ÷ ψ̇d; right knob has −vx
-        self.F_L = g * (-st * (oy * vz - oz * vy) + ct * (ox * vy - oy * vx))
-        self.F_R = g * (st * (oy * vz - oz * vy) + ct * (ox * vy + oy * vx))
-        self.psi, self.psi_dot = psi, psi_dot
-
-        self._head = k = (self._head + 1) % self._len
-        col = self._col
-        col[0], col[1], col[2] = t, psi_dot * cp, psi_dot * sp
-        col[3] = (self.F_L + self.F_R) / self._md4
-        col[4] = (self.F_L - self.F_R) / self._md4
-        if p.ideal:
-            self._raw_p[:] = (ox, oy, oz)
-        lstsq = p.pitch_method == "lstsq"
-        eq22_ref = 0.0 if lstsq else p.eq22_guard * 2.0 * math.pi * wing_frequency * p.amplitude
-        _sample(self._buf, k, self._len, self._s, col, t, p.window, p.order, st, ct,
-                p.fit_guard, lstsq, eq22_ref, not p.ideal, self._raw_p, self._x, self._Ad,
-                self._Bd, self._Cd, self._Dd, not p.ideal or p.ideal_filter,
-                self.raw_estimate, self.estimate)
+        row = self._one[0]
+        row[0], row[4], row[5] = t, wing_phase, wing_frequency
+        row[1:4] = omega_body
+        self.run(self._one)
         return self.estimate.copy()
+
+    def run(self, samples: np.ndarray) -> None:
+        """Advance one block sample per row of ``samples``, oldest first: rows
+        ``[t (s), ω_x, ω_y, ω_z (rad/s, body FLU), wing phase (cycles), wing frequency
+        (Hz)]``, as the arguments of :meth:`step` (the same result, sample by sample).
+        `estimate` is then the newest sample's."""
+        _run_samples(samples, self._prm, self._buf, self._last, self._raw_p, self._col,
+                     self._x, self._Ad, self._Bd, self._Cd, self._Dd, self.raw_estimate,
+                     self.estimate)
 
     # ---------------------------------------------------------------- snapshots
 
@@ -495,8 +550,8 @@ class Halteres:
         return {
             "params": self.params.model_dump(),
             "buf": self._buf.copy(),
-            "head": self._head,
-            "f": self._f,
+            "head": int(self._last[L_HEAD]),
+            "f": float(self._last[L_F]),
             "x": self._x.copy(),
             "raw_paper": self._raw_p.copy(),
             "raw_estimate": self.raw_estimate.copy(),
@@ -516,10 +571,8 @@ class Halteres:
         if buf.shape != self._buf.shape or x.shape != self._x.shape:
             raise ValueError("state_dict buffer shapes do not match these params")
         self._buf, self._x = buf, x
-        self._head = int(state["head"])
-        self._f = float(state["f"])
         self._raw_p = np.array(state["raw_paper"], dtype=float)
         self.raw_estimate = np.array(state["raw_estimate"], dtype=float)
         self.estimate = np.array(state["estimate"], dtype=float)
-        self.F_L, self.F_R = float(state["F_L"]), float(state["F_R"])
-        self.psi, self.psi_dot = float(state["psi"]), float(state["psi_dot"])
+        self._last[:] = (int(state["head"]), float(state["f"]), float(state["F_L"]),
+                         float(state["F_R"]), float(state["psi"]), float(state["psi_dot"]))

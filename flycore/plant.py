@@ -128,12 +128,13 @@ OUT_SIZE = 21
 # `plant_kernel`; they lead its one parameter vector `params` (`pack_parameters`).
 S_F0, S_STROKE_MEAN, S_AMPLITUDE, S_STROKE_PLANE, S_RHO, S_CR = 0, 1, 2, 3, 4, 5
 S_USE_ROT, S_USE_ADDED, S_BODY_ON, S_KP, S_KN, S_AREA, S_LENGTH = 6, 7, 8, 9, 10, 11, 12
-S_SMOOTH, S_DT, S_WINGS, S_ELEMENTS, S_KNOTS = 13, 14, 15, 16, 17
-N_SCAL = 18
+S_SMOOTH, S_DT, S_WINGS, S_ELEMENTS, S_KNOTS, S_SAMPLE_PERIOD = 13, 14, 15, 16, 17, 18
+N_SCAL = 19
 C_LIFT, C_DRAG, C_CP, C_MOMENT_SIN, C_MOMENT_COS = 0, 1, 2, 3, 4
 N_COEF = 5 * 4
 # The kernel's mutable state, one vector `state` (`state_size`): [clock (2): wingbeat
-# phase (cycles), dt of the previous aero evaluation; modes (5); prev_speed (wings ×
+# phase (cycles), dt of the previous aero evaluation; modes (5); the count of body-rate
+# samples taken (`Plant.sample_body_rates`); prev_speed (wings ×
 # elements); cmd (ndof); out (OUT_SIZE); element forces, element points (wings ×
 # elements × 3 each)]. Two arrays instead of sixteen: a numba call costs ≈ 0.15 µs per
 # array argument, as much as a third of the kernel's arithmetic.
@@ -148,8 +149,11 @@ def pack_parameters(scal, coef, hinges, geom, coeffs) -> np.ndarray:
                            np.ravel(coeffs)]).astype(float)
 
 
+ST_SAMPLES = 7  # index of the sample count in the state
+
+
 def state_size(wings: int, elements: int, ndof: int) -> int:
-    return 7 + wings * elements * 7 + ndof + OUT_SIZE
+    return 8 + wings * elements * 7 + ndof + OUT_SIZE
 
 
 @njit(cache=True, inline="always")
@@ -171,8 +175,8 @@ def unpack_parameters(params):
 def unpack_state(state, wings, elements, ndof):
     """Views (clock, modes, prev_speed, cmd, out, forces, points) of the kernel state."""
     we = wings * elements
-    o = 7 + we
-    prev_speed = state[7:o].reshape((wings, elements))
+    o = 8 + we
+    prev_speed = state[8:o].reshape((wings, elements))
     cmd = state[o:o + ndof]
     o += ndof
     out = state[o:o + OUT_SIZE]
@@ -183,13 +187,13 @@ def unpack_state(state, wings, elements, ndof):
 
 
 @njit(cache=True)
-def plant_kernel(q, dq, t, params, state, wind_table, pulses):
+def plant_kernel(q, dq, steps, params, state, wind_table, pulses, samples):
     """One plant step's arithmetic. Returns 0; 1 if the state is non-finite, 2 if the
     commands it computed are (the step is then not taken).
 
     q, dq : DART positions and velocities ([log R_body, p_body, wings' log R_rel] and
         [ω_body world, v_body world, wings' ω_rel in the wing frame])
-    t : time (s) at the start of the step
+    steps : physics steps taken before this one (the step starts at t = steps·dt)
     params : packed parameters (`pack_parameters`): scal, coef (S_*, C_*), hinges
         (wings, 4) [hinge (m), side], geom (wings, 4, elements) [r, Δr, c, x_le],
         baseline spline coefficients
@@ -199,11 +203,15 @@ def plant_kernel(q, dq, t, params, state, wind_table, pulses):
         generalised aerodynamic force [moment about the COM, force], world; wings: joint
         velocity), `out` (OUT_*) and each wing's element forces and points written
     pulses : (n, 5) external torque pulses [start, end, τ body FLU] (flycore.perturbations)
+    samples : (capacity, 6) body-rate samples, one row written after every
+        scal[S_SAMPLE_PERIOD]-th step (if > 0): [t, ω body FLU (rad/s), wing phase,
+        wing frequency], the haltere block's inputs (`Plant.sample_body_rates`)
     """
     scal, coef, hinges, geom, coeffs = unpack_parameters(params)
     clock, modes, prev_speed, cmd, out, forces, points = unpack_state(
         state, hinges.shape[0], geom.shape[2], q.shape[0])
     dt = scal[S_DT]
+    t = steps * dt
     for i in range(q.shape[0]):
         if not (math.isfinite(q[i]) and math.isfinite(dq[i])):
             return 1
@@ -288,6 +296,16 @@ def plant_kernel(q, dq, t, params, state, wind_table, pulses):
     for i in range(cmd.shape[0]):  # DART warns on (and ignores) a non-finite command
         if not math.isfinite(cmd[i]):
             return 2
+    period = int(scal[S_SAMPLE_PERIOD])
+    if period > 0 and (steps + 1) % period == 0:
+        n = int(state[ST_SAMPLES])
+        if n < samples.shape[0]:  # Plant.step makes room; this guards the memory
+            row = samples[n]
+            row[0] = (steps + 1) * dt
+            row[1], row[2], row[3] = w_local[0], w_local[1], w_local[2]
+            row[4] = phase_next
+            row[5] = scal[S_F0] + modes[3]
+            state[ST_SAMPLES] = n + 1
     return 0
 
 
@@ -392,14 +410,15 @@ class Plant:
         self.state_vector = np.zeros(state_size(nw, ne, self.ndof))
         st, we = self.state_vector, nw * ne
         self.clock, self.modes = st[0:2], st[2:7]
-        self.prev_speed = st[7:7 + we].reshape(nw, ne)
-        o = 7 + we
+        self.prev_speed = st[8:8 + we].reshape(nw, ne)
+        o = 8 + we
         self.cmd = st[o:o + self.ndof]
         o += self.ndof
         self.out = st[o:o + OUT_SIZE]
         o += OUT_SIZE
         self.element_forces = st[o:o + 3 * we].reshape(nw, ne, 3)
         self.element_points = st[o + 3 * we:o + 6 * we].reshape(nw, ne, 3)
+        self._samples = np.zeros((0, 6))
         self.wind_table = self.scenario.wind.compile()
         self.pulse_table = compile_pulses(self.scenario.perturbations)
 
@@ -442,6 +461,7 @@ class Plant:
 
     def _set_start(self, q: np.ndarray, dq: np.ndarray) -> None:
         self.t, self.steps = 0.0, 0
+        self.state_vector[ST_SAMPLES] = 0
         self.clock[:] = (self.scenario.initial.wing_phase, 0.0)
         self.prev_speed[:] = 0.0
         self.out[:] = 0.0
@@ -513,11 +533,35 @@ class Plant:
         return applied
 
     # --- stepping ----------------------------------------------------------------
+    def sample_body_rates(self, period: int) -> None:
+        """From now on, keep a row [t (s), ω body FLU (rad/s), wing phase (cycles), wing
+        frequency (Hz)] after every `period`-th step (0: stop): the inputs of a block
+        sampled at that rate, taken in the kernel so that sampling costs no Python per
+        sample. ω is the body angular velocity the step's aerodynamics used (`OUT_OMEGA`);
+        `body_rate_samples` hands the rows over."""
+        self.params[S_SAMPLE_PERIOD] = period
+        self.state_vector[ST_SAMPLES] = 0
+
+    def body_rate_samples(self) -> np.ndarray:
+        """The rows kept since the last call, oldest first (a view, valid until the next
+        `step`), and forget them."""
+        n = int(self.state_vector[ST_SAMPLES])
+        self.state_vector[ST_SAMPLES] = 0
+        return self._samples[:n]
+
     def step(self, n: int = 1) -> None:
         """Advance n physics steps with the current mode commands."""
+        period = int(self.params[S_SAMPLE_PERIOD])
+        if period:  # room for the rows these steps keep
+            need = int(self.state_vector[ST_SAMPLES]) + n // period + 1
+            if need > self._samples.shape[0]:
+                grown = np.zeros((max(need, 2 * self._samples.shape[0]), 6))
+                grown[:self._samples.shape[0]] = self._samples
+                self._samples = grown
         skel, world = self.skel, self.world
-        params, state, wind, pulses = (self.params, self.state_vector, self.wind_table,
-                                       self.pulse_table)
+        params, state, wind, pulses, samples = (self.params, self.state_vector,
+                                                self.wind_table, self.pulse_table,
+                                                self._samples)
         cmd, dt = self.cmd, self.dt
         constrained = self.scenario.body_motion.kind != "free"
         kernel, get_q, get_dq = plant_kernel, skel.getPositions, skel.getVelocities
@@ -526,7 +570,7 @@ class Plant:
         for _ in range(n):
             q = get_q()
             dq = get_dq()
-            if kernel(q, dq, steps * dt, params, state, wind, pulses):
+            if kernel(q, dq, steps, params, state, wind, pulses, samples):
                 self.steps, self.t = steps, steps * dt
                 raise Divergence(self._divergence_message(q, dq))
             set_cmd(cmd)

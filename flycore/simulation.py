@@ -122,8 +122,10 @@ class Simulation:
         if scenario.sensors.halteres:
             stroke = self.plant.baseline(np.arange(256) / 256)[0]  # one wingbeat of φ
             self.halteres = Halteres(scenario.halteres, stroke_fundamental_phase(stroke))
-            self.tasks.append(Task("halteres", steps_for(1 / scenario.halteres.rate, dt,
-                                                         "halteres.rate"), self._halteres))
+            # The plant keeps the halteres' inputs at their rate (in its kernel); the block
+            # takes them in a batch before anything reads its estimate (`_halteres`).
+            self.plant.sample_body_rates(steps_for(1 / scenario.halteres.rate, dt,
+                                                   "halteres.rate"))
             self.columns += HALTERE_COLUMNS
         self.vision = None
         self.visual = {"wfi": math.nan, "stripe_angle": math.nan, "forward_flow": math.nan}
@@ -159,6 +161,9 @@ class Simulation:
                                                    "record.interval"), self._record))
         self.recorder = Recorder(self.columns, window=window)
         try:
+            if self.halteres is not None:  # the first sample, at t = 0
+                p = self.plant
+                self.halteres.step(p.t, self._noisy(p.out[OUT_OMEGA]), p.phase, p.frequency)
             for task in self.tasks:
                 task.run()
         except ControllerError as err:  # raised by the first `advance`, record kept
@@ -187,6 +192,8 @@ class Simulation:
             nxt = min(now + t.period - now % t.period for t in self.tasks)
             try:
                 self.plant.step(min(nxt, target) - now)
+                if self.halteres is not None:
+                    self._halteres()
                 for task in self.tasks:
                     if self.plant.steps % task.period == 0:
                         task.run()
@@ -218,13 +225,21 @@ class Simulation:
 
     # --- blocks ----------------------------------------------------------------
     def _halteres(self) -> None:
-        # The body-frame angular velocity the plant kernel used in its last step (one
-        # physics step, 25 µs, behind t — against a 4 ms estimator window).
-        omega = self.plant.out[OUT_OMEGA]
+        """The haltere samples the plant took since the last call, in one batch. Each
+        carries the body-frame angular velocity the plant kernel used in the step before
+        its time (one physics step, 25 µs, behind t — against a 4 ms estimator window)."""
+        samples = self.plant.body_rate_samples()
+        if len(samples):
+            if self.scenario.sensors.haltere_noise:
+                samples[:, 1:4] = self._noisy(samples[:, 1:4])
+            self.halteres.run(samples)
+
+    def _noisy(self, omega: np.ndarray) -> np.ndarray:
+        """Body rates (rad/s; (3,) or one row per sample) with the sensor noise added."""
         noise = self.scenario.sensors.haltere_noise
-        if noise:
-            omega = omega + self.rngs["halteres"].normal(0.0, noise, 3)
-        self.halteres.step(self.plant.t, omega, self.plant.phase, self.plant.frequency)
+        if not noise:
+            return omega
+        return omega + self.rngs["halteres"].normal(0.0, noise, omega.shape)
 
     def _vision(self) -> None:
         q = self.plant.skel.getPositions()
@@ -379,6 +394,7 @@ class Simulation:
         p.modes[:] = snap["modes"]
         p.prev_speed[:] = snap["prev_speed"]
         p.out[:] = snap["out"]
+        p.body_rate_samples()  # none are pending at a snapshot
         self.recorder.truncate(snap["recorded"])
         self._restore_blocks(copy.deepcopy(snap["blocks"]))
 

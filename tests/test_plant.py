@@ -79,8 +79,8 @@ def test_resultant_wrench_equals_applying_every_element_force():
     for _ in range(100):
         fast.step(1)
         q, dq = skel.getPositions(), skel.getVelocities()
-        plant_kernel(q, dq, slow.t, slow.params, slow.state_vector, slow.wind_table,
-                     slow.pulse_table)
+        plant_kernel(q, dq, slow.steps, slow.params, slow.state_vector, slow.wind_table,
+                     slow.pulse_table, np.zeros((0, 6)))
         r_body = exp_so3(q[0:3])
         f_body, m_body = body_wrench(r_body, dq[3:6], np.array(s.wind.steady), 1.2, 0.6, 1.2,
                                      1.8e-6, 2.5e-3, slow.coef[3], slow.coef[4])
