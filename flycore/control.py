@@ -398,6 +398,18 @@ class SetpointFilter:
         return y.tolist()
 
 
+def _column_means(rows: list[list[float]]) -> list[float]:
+    """Mean of each column, summed row after row: ``np.mean(rows, axis=0)``'s values
+    (numpy adds the rows in order, then divides) without building an array each
+    control sample."""
+    sums = list(rows[0])
+    for row in rows[1:]:
+        for i, v in enumerate(row):
+            sums[i] += v
+    n = len(rows)
+    return [v / n for v in sums]
+
+
 class FlightController:
     """The paper's control model: estimates → deformation-mode commands.
 
@@ -541,7 +553,7 @@ class FlightController:
             if window > 0:
                 history.append([est[k] for k in keys])
                 del history[:-max(1, round(window / dt))]
-                out.update(zip(keys, np.mean(history, axis=0).tolist(), strict=True))
+                out.update(zip(keys, _column_means(history), strict=True))
         return out
 
     def state_dict(self) -> dict:

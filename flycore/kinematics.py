@@ -257,15 +257,12 @@ class ModeCommands:
 
     def clamped(self, limits: dict[str, tuple[float, float]]) -> ModeCommands:
         """A copy with every command inside [low, high] of ``limits[name]``."""
-        return ModeCommands(
-            **{
-                f.name: float(np.clip(getattr(self, f.name), *limits[f.name]))
-                for f in fields(self)
-            }
-        )
+        # min/max of floats: np.clip's values at a tenth of its cost (control rate)
+        return ModeCommands(*(float(min(max(getattr(self, name), limits[name][0]),
+                                        limits[name][1])) for name in MODE_NAMES))
 
     def as_array(self) -> np.ndarray:
-        return np.array([getattr(self, f.name) for f in fields(self)])
+        return np.array([getattr(self, name) for name in MODE_NAMES], dtype=float)
 
 
 MODE_NAMES = tuple(f.name for f in fields(ModeCommands))

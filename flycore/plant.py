@@ -42,7 +42,6 @@ from flycore.rotations import (
     log_so3_into,
     matmul3_into,
     matvec3_into,
-    named_rates,
     rotation_from_euler,
 )
 from flycore.scenario import Scenario
@@ -625,17 +624,16 @@ class Plant:
         dq = self.skel.getVelocities()
         r = exp_so3(q[0:3])
         roll, pitch, yaw = euler_zyx(r)
-        rates = named_rates(r.T @ dq[0:3])
-        torque_body = r.T @ self.out[OUT_MOMENT]
+        wx, wy, wz = (r.T @ dq[0:3]).tolist()
+        tx, ty, tz = (r.T @ self.out[OUT_MOMENT]).tolist()
+        x, y, z, vx, vy, vz = q[3:6].tolist() + dq[3:6].tolist()
+        fx, fy, fz = self.out[OUT_FORCE].tolist()
         return {
-            "t": self.t,
-            "x": q[3], "y": q[4], "z": q[5],
-            "vx": dq[3], "vy": dq[4], "vz": dq[5],
+            "t": self.t, "x": x, "y": y, "z": z, "vx": vx, "vy": vy, "vz": vz,
             "roll": roll, "pitch": pitch, "yaw": yaw,
-            "roll_rate": rates[0], "pitch_rate": rates[1], "yaw_rate": rates[2],
-            "force_x": self.out[0], "force_y": self.out[1], "force_z": self.out[2],
-            "roll_torque": torque_body[0], "pitch_torque": -torque_body[1],
-            "yaw_torque": torque_body[2],
+            "roll_rate": wx, "pitch_rate": -wy, "yaw_rate": wz,  # named_rates
+            "force_x": fx, "force_y": fy, "force_z": fz,
+            "roll_torque": tx, "pitch_torque": -ty, "yaw_torque": tz,
             "wing_phase": self.phase,
             "frequency": self.frequency,
         }

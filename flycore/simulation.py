@@ -12,6 +12,7 @@ import copy
 import difflib
 import math
 import numbers
+import operator
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -24,9 +25,9 @@ from flycore.halteres import Halteres, stroke_fundamental_phase
 from flycore.kinematics import MODE_NAMES, ModeCommands
 from flycore.motion_vision import Vision
 from flycore.perturbations import compile_pulses
-from flycore.plant import OUT_OMEGA, Divergence, Plant
+from flycore.plant import OUT_OMEGA, OUT_SMOOTH, Divergence, Plant
 from flycore.recorder import Recorder
-from flycore.rotations import exp_so3, log_so3, named_rates
+from flycore.rotations import euler_zyx, exp_so3, log_so3, named_rates
 from flycore.scenario import Scenario, ScenarioError
 
 STATE_COLUMNS = [
@@ -160,6 +161,7 @@ class Simulation:
         self.tasks.append(Task("record", steps_for(scenario.record.interval, dt,
                                                    "record.interval"), self._record))
         self.recorder = Recorder(self.columns, window=window)
+        self._row = operator.itemgetter(*self.columns)  # signals() in column order
         try:
             if self.halteres is not None:  # the first sample, at t = 0
                 p = self.plant
@@ -261,17 +263,15 @@ class Simulation:
         nor aliases into the control rate. With ``controller.sensing.velocity: visual``
         the forward velocity is the translation neuron's output over its calibrated gain
         (``forward_flow / forward_flow_gain``, m/s) instead."""
-        smooth = self.plant.smoothed()
-        rates = named_rates(smooth[0:3])
+        smooth = self.plant.out[OUT_SMOOTH].tolist()
         vx, vy, vz = smooth[3:6]
-        state = self.plant.state()
-        yaw = state["yaw"]
+        _, pitch, yaw = euler_zyx(self.plant.body_rotation())
         c, s = math.cos(yaw), math.sin(yaw)
         est = {
-            "roll_rate": rates[0], "pitch_rate": rates[1], "yaw_rate": rates[2],
+            "roll_rate": smooth[0], "pitch_rate": -smooth[1], "yaw_rate": smooth[2],
             "forward_velocity": c * vx + s * vy, "lateral_velocity": -s * vx + c * vy,
             "vertical_velocity": vz, "altitude": smooth[8],
-            "pitch_attitude": state["pitch"],  # the visual horizon's, ideal (pitch_integral)
+            "pitch_attitude": pitch,  # the visual horizon's, ideal (pitch_integral)
             **self.visual,
         }
         sensing = self.scenario.controller.sensing if self.scenario.controller else None
@@ -350,22 +350,18 @@ class Simulation:
         """Every recorded signal now, by column name."""
         s = self.plant.state()
         if self.halteres is not None:
-            for name, v in zip(HALTERE_COLUMNS, self.halteres.estimate, strict=True):
-                s[name] = v
+            s.update(zip(HALTERE_COLUMNS, self.halteres.estimate.tolist(), strict=True))
         s.update(self.visual)
         if self.controller is not None:
-            for name in ESTIMATE_NAMES:
-                s[f"estimate_{name}"] = self.estimates.get(name, math.nan)
+            est = self.estimates
+            s.update((f"estimate_{name}", est.get(name, math.nan)) for name in ESTIMATE_NAMES)
             sig = getattr(self.controller, "signals", {})
-            for name in SETPOINT_COLUMNS:
-                s[name] = sig.get(name, math.nan)
-            for name, v in zip(MODE_NAMES, self.plant.modes, strict=True):
-                s[name] = v
+            s.update((name, sig.get(name, math.nan)) for name in SETPOINT_COLUMNS)
+            s.update(zip(MODE_NAMES, self.plant.modes.tolist(), strict=True))
         return s
 
     def _record(self) -> None:
-        s = self.signals()
-        self.recorder.append(np.array([s[c] for c in self.columns]))
+        self.recorder.append(np.array(self._row(self.signals())))
 
     # --- snapshots ---------------------------------------------------------------
     def snapshot(self) -> dict:
