@@ -15,7 +15,6 @@ from numba import njit
 from pydantic import BaseModel, ConfigDict, Field
 
 from flycore.morphology import Planform
-from flycore.rotations import matvec3, tmatvec3
 
 AIR_DENSITY = 1.2  # kg/m³, air at ≈ 20 °C, sea level (fmech default 0.0013 mg/mm³ = 1.3)
 
@@ -100,7 +99,23 @@ def wing_element_forces(
     rot, origin, v_origin, omega, wind, side, r, width, chord, x_le,
     rho, lift_c, drag_c, cr, cp_c, use_rot, use_added, prev_speed, dt, forces, points,
 ):
-    """Blade-element forces on one wing (paper Eqs. 1–5) and their resultant wrench.
+    """Blade-element forces on one wing (paper Eqs. 1–5) and their resultant wrench:
+    (3,) total force (N, world), (3,) moment about `origin` (N·m, world). Arguments as
+    `wing_element_forces_into`."""
+    total = np.empty(6)
+    wing_element_forces_into(rot, origin, v_origin, omega, wind, side, r, width, chord, x_le,
+                             rho, lift_c, drag_c, cr, cp_c, use_rot, use_added, prev_speed,
+                             dt, forces, points, total)
+    return total[0:3], total[3:6]
+
+
+@njit(cache=True, error_model="numpy")
+def wing_element_forces_into(
+    rot, origin, v_origin, omega, wind, side, r, width, chord, x_le,
+    rho, lift_c, drag_c, cr, cp_c, use_rot, use_added, prev_speed, dt, forces, points, total,
+):
+    """Blade-element forces on one wing (paper Eqs. 1–5) and their resultant wrench,
+    written into `total` (6,): [force (N, world), moment about `origin` (N·m, world)].
 
     Parameters
     ----------
@@ -118,11 +133,8 @@ def wing_element_forces(
     forces, points : (n, 3) outputs: element forces (N, world) and their application
         points (m, world)
 
-    Returns
-    -------
-    (3,) total force (N, world), (3,) moment about `origin` (N·m, world)
-
-    Scalar arithmetic throughout: this runs for every element at every physics step.
+    Scalar arithmetic throughout, no allocation: this runs for every element at every
+    physics step.
     """
     cx, cy, cz = rot[0, 0], rot[1, 0], rot[2, 0]  # leading-edge chord direction
     sx, sy, sz = rot[0, 1] * side, rot[1, 1] * side, rot[2, 1] * side  # span
@@ -131,8 +143,8 @@ def wing_element_forces(
     omega_span = wx * sx + wy * sy + wz * sz
     # span × chord, used for the sign of dα/dt
     gx, gy, gz = sy * cz - sz * cy, sz * cx - sx * cz, sx * cy - sy * cx
-    total_f = np.zeros(3)
-    total_m = np.zeros(3)
+    for i in range(6):
+        total[i] = 0.0
     for e in range(r.shape[0]):
         ax, ay, az = sx * r[e], sy * r[e], sz * r[e]  # hinge → element centre on the axis
         # Air velocity seen by the element: wind − (hinge velocity + ω × arm).
@@ -187,13 +199,12 @@ def wing_element_forces(
         forces[e, 0], forces[e, 1], forces[e, 2] = fx, fy, fz
         points[e, 0], points[e, 1], points[e, 2] = px, py, pz
         rx, ry, rz = px - origin[0], py - origin[1], pz - origin[2]
-        total_f[0] += fx
-        total_f[1] += fy
-        total_f[2] += fz
-        total_m[0] += ry * fz - rz * fy
-        total_m[1] += rz * fx - rx * fz
-        total_m[2] += rx * fy - ry * fx
-    return total_f, total_m
+        total[0] += fx
+        total[1] += fy
+        total[2] += fz
+        total[3] += ry * fz - rz * fy
+        total[4] += rz * fx - rx * fz
+        total[5] += rx * fy - ry * fx
 
 
 # --- body ------------------------------------------------------------------------
@@ -249,7 +260,17 @@ def moment_coefficients(alpha, beta, a, b):
 
 @njit(cache=True)
 def body_wrench(rot, v_com, wind, rho, kp, kn, area, length, a, b):
-    """Body force (N, world) and moment about its COM (N·m, world), paper Eqs. 6–12.
+    """Body force (N, world) and moment about its COM (N·m, world), paper Eqs. 6–12;
+    arguments as `body_wrench_into`."""
+    out = np.empty(6)
+    body_wrench_into(rot, v_com, wind, rho, kp, kn, area, length, a, b, out)
+    return out[0:3], out[3:6]
+
+
+@njit(cache=True)
+def body_wrench_into(rot, v_com, wind, rho, kp, kn, area, length, a, b, out):
+    """Body force (N, world) and moment about its COM (N·m, world), paper Eqs. 6–12,
+    written into `out` (6,) [force, moment]; no allocation.
 
     rot : (3, 3) body → world; v_com : (3,) m/s world; wind : (3,) m/s world.
     Angles of the body's velocity through the air w (body frame FLU), in the tangent
@@ -259,27 +280,34 @@ def body_wrench(rot, v_com, wind, rho, kp, kn, area, length, a, b):
     F_P = ½ρ S|u|² k_P cos δ against the long-axis motion, F_N = ½ρ S|u|² k_N sin δ
     against the transverse motion.
     """
-    w = tmatvec3(rot, v_com - wind)  # body velocity through the air, body frame
-    speed2 = w[0] ** 2 + w[1] ** 2 + w[2] ** 2
-    force = np.zeros(3)
-    moment = np.zeros(3)
+    d0, d1, d2 = v_com[0] - wind[0], v_com[1] - wind[1], v_com[2] - wind[2]
+    # body velocity through the air, body frame: rot.T @ (v_com − wind)
+    w0 = rot[0, 0] * d0 + rot[1, 0] * d1 + rot[2, 0] * d2
+    w1 = rot[0, 1] * d0 + rot[1, 1] * d1 + rot[2, 1] * d2
+    w2 = rot[0, 2] * d0 + rot[1, 2] * d1 + rot[2, 2] * d2
+    speed2 = w0 ** 2 + w1 ** 2 + w2 ** 2
+    for i in range(6):
+        out[i] = 0.0
     if speed2 < 1e-18:
-        return force, moment
+        return
     speed = math.sqrt(speed2)
     q = 0.5 * rho * area * speed2
     # Parallel and normal forces (Eqs. 6, 8) with the exact incidence angle to the axis.
-    cos_d = w[0] / speed
-    transverse = math.sqrt(w[1] ** 2 + w[2] ** 2)
-    force[0] = -q * kp * cos_d
+    cos_d = w0 / speed
+    transverse = math.sqrt(w1 ** 2 + w2 ** 2)
+    f0 = -q * kp * cos_d
+    f1 = f2 = 0.0
     if transverse > 1e-12:
         sin_d = transverse / speed
-        force[1] = -q * kn * sin_d * w[1] / transverse
-        force[2] = -q * kn * sin_d * w[2] / transverse
+        f1 = -q * kn * sin_d * w1 / transverse
+        f2 = -q * kn * sin_d * w2 / transverse
     # Moments (Eqs. 9–11) with α, β in the paper's tangent form (Eq. 7).
-    alpha = math.atan2(-w[2], abs(w[0]) + 1e-300)
-    beta = math.atan2(-w[1], w[0])
+    alpha = math.atan2(-w2, abs(w0) + 1e-300)
+    beta = math.atan2(-w1, w0)
     c_pitch, c_yaw = moment_coefficients(alpha, beta, a, b)
     m_ref = q * length
-    moment[1] = -m_ref * c_pitch  # nose-up is −y in FLU
-    moment[2] = m_ref * c_yaw
-    return matvec3(rot, force), matvec3(rot, moment)
+    m1 = -m_ref * c_pitch  # nose-up is −y in FLU
+    m2 = m_ref * c_yaw
+    for i in range(3):  # to the world frame: rot @ force, rot @ moment (its x is 0)
+        out[i] = rot[i, 0] * f0 + rot[i, 1] * f1 + rot[i, 2] * f2
+        out[3 + i] = rot[i, 0] * 0.0 + rot[i, 1] * m1 + rot[i, 2] * m2

@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from flycore import morphology as morph
-from flycore.aero import BladeElements, body_wrench, wing_element_forces
+from flycore.aero import BladeElements, body_wrench_into, wing_element_forces_into
 from flycore.kinematics import (
     Baseline,
     ModeCommands,
@@ -185,7 +185,7 @@ def unpack_state(state, wings, elements, ndof):
     return state[0:2], state[2:7], prev_speed, cmd, out, forces, points
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def plant_kernel(q, dq, steps, params, state, wind_table, pulses, samples):
     """One plant step's arithmetic. Returns 0; 1 if the state is non-finite, 2 if the
     commands it computed are (the step is then not taken).
@@ -214,12 +214,14 @@ def plant_kernel(q, dq, steps, params, state, wind_table, pulses, samples):
     for i in range(q.shape[0]):
         if not (math.isfinite(q[i]) and math.isfinite(dq[i])):
             return 1
-    # Scratch for the per-wing 3 × 3 and 3-vector work: one allocation each per step.
-    mats = np.empty((5, 3, 3))
+    # Scratch for the 3 × 3, 3-vector and wrench work: the step's one allocation.
+    scratch = np.empty(45 + 24 + 12)
+    mats = scratch[0:45].reshape((5, 3, 3))
     r_body, r_rel, r_wing, r_des, r_step = mats[0], mats[1], mats[2], mats[3], mats[4]
-    vecs = np.empty((8, 3))
+    vecs = scratch[45:69].reshape((8, 3))
     w_rel, arm, w_wing, origin, v_origin, angles, step_rotation, w_local = (
         vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5], vecs[6], vecs[7])
+    total, wing = scratch[69:75], scratch[75:81]  # [force, moment]: all, one wing
     exp_so3_into(q[0:3], r_body)
     p_body = q[3:6]
     w_body = dq[0:3]
@@ -227,12 +229,13 @@ def plant_kernel(q, dq, steps, params, state, wind_table, pulses, samples):
     wind = wind_velocity(wind_table, t, p_body)
     rho = scal[S_RHO]
     if scal[S_BODY_ON]:
-        f_tot, m_tot = body_wrench(
+        body_wrench_into(
             r_body, v_body, wind, rho, scal[S_KP], scal[S_KN], scal[S_AREA], scal[S_LENGTH],
-            coef[C_MOMENT_SIN], coef[C_MOMENT_COS],
+            coef[C_MOMENT_SIN], coef[C_MOMENT_COS], total,
         )
     else:
-        f_tot, m_tot = np.zeros(3), np.zeros(3)
+        total[:] = 0.0
+    f_tot, m_tot = total[0:3], total[3:6]
     phase_next = clock[0] + (scal[S_F0] + modes[3]) * dt
     f_wings = out[6:9]
     f_wings[:] = 0.0
@@ -249,13 +252,14 @@ def plant_kernel(q, dq, steps, params, state, wind_table, pulses, samples):
         v_origin[0] = v_body[0] + w_body[1] * arm[2] - w_body[2] * arm[1]
         v_origin[1] = v_body[1] + w_body[2] * arm[0] - w_body[0] * arm[2]
         v_origin[2] = v_body[2] + w_body[0] * arm[1] - w_body[1] * arm[0]
-        f, m = wing_element_forces(
+        wing_element_forces_into(
             r_wing, origin, v_origin, w_wing, wind, side,
             geom[k, 0], geom[k, 1], geom[k, 2], geom[k, 3],
             rho, coef[C_LIFT], coef[C_DRAG], scal[S_CR], coef[C_CP],
             scal[S_USE_ROT] != 0, scal[S_USE_ADDED] != 0, prev_speed[k], clock[1],
-            forces[k], points[k],
+            forces[k], points[k], wing,
         )
+        f, m = wing[0:3], wing[3:6]
         # The wing's wrench moved to the COM: moment m + arm × f.
         m_tot[0] += m[0] + arm[1] * f[2] - arm[2] * f[1]
         m_tot[1] += m[1] + arm[2] * f[0] - arm[0] * f[2]
