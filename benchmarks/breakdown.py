@@ -10,8 +10,10 @@ bare DART step), DART's input and output (``getPositions``, ``getVelocities``,
 included); the kernel's arithmetic is split between kinematics (baseline spline, modes,
 wing rotations, the velocity commands) and aerodynamics (blade elements of both wings,
 the body) by timing those compiled functions alone in a compiled loop. What is left of
-the loop's time is the Python between the blocks (`Simulation.advance`). Timers cost
-≈ 0.1 µs a call; they wrap calls made every few steps at most.
+the loop's time is the Python between the blocks (`Simulation.advance`). Times are this
+thread's CPU time (`time.thread_time`), so other processes' time slices on a shared
+machine do not enter. Timers cost ≈ 0.1 µs a call; they wrap calls made every chunk of
+steps at most.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ PARTS = ("dart_step", "dart_io", "kernel", "kinematics", "aerodynamics", "halter
 
 
 def _timed(fn, totals: dict, key: str):
-    perf = time.perf_counter
+    perf = time.thread_time
 
     def wrapper(*args):
         t0 = perf()
@@ -50,7 +52,7 @@ def _timed(fn, totals: dict, key: str):
 def _plant_parts(plant: Plant, n: int) -> dict[str, float]:
     """Seconds per step of a bare ``world.step()``, of DART's I/O and of the kernel
     (call included) on `plant` (stepped as the loop does, kernel on its own state)."""
-    perf = time.perf_counter
+    perf = time.thread_time
     skel, world = plant.skel, plant.world
     cmd = np.zeros(plant.ndof)
     t0 = perf()
@@ -109,10 +111,10 @@ def _kernel_split(plant: Plant, n: int) -> tuple[float, float]:
     scratch = [np.empty((3, 3)) for _ in range(3)]
     _kinematics_loop(1, plant.baseline.coeffs, plant.scal, plant.modes, sides, q, plant.dt,
                      np.empty(3), *scratch, np.empty(3))
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     _kinematics_loop(n, plant.baseline.coeffs, plant.scal, plant.modes, sides, q, plant.dt,
                      np.empty(3), *scratch, np.empty(3))
-    kinematics = (time.perf_counter() - t0) / n
+    kinematics = (time.thread_time() - t0) / n
     rot = exp_so3(q[6:9])
     v = np.array([0.3, 0.1, 0.05])
     omega = np.array([100.0, 2000.0, -300.0])  # a wing's, mid-stroke (rad/s)
@@ -120,9 +122,9 @@ def _kernel_split(plant: Plant, n: int) -> tuple[float, float]:
             plant.coef, plant.prev_speed.copy(), plant.element_forces.copy(),
             plant.element_points.copy())
     _aero_loop(1, *args)
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     _aero_loop(n, *args)
-    return kinematics, (time.perf_counter() - t0) / n
+    return kinematics, (time.thread_time() - t0) / n
 
 
 def breakdown(name: str, seconds: float = 0.1, repeats: int = 5) -> dict:
@@ -142,9 +144,9 @@ def breakdown(name: str, seconds: float = 0.1, repeats: int = 5) -> dict:
     def sample() -> dict[str, float]:
         for k in totals:
             totals[k] = 0.0
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         sim.advance(seconds)
-        loop = (time.perf_counter() - t0) / n
+        loop = (time.thread_time() - t0) / n
         parts = _plant_parts(side, n)
         kinematics, aerodynamics = _kernel_split(side, n)
         bare = parts["dart_step"]

@@ -1,7 +1,9 @@
 """Closed-loop cost on one core: `hover` (halteres running beside the loop),
 `hover_halteres` (haltere estimates in the loop) and `tunnel` (vision at 500 Hz in the
 loop), as real-time factors and as the cost of a physics step over a bare DART step
-(``world.step()`` of the same skeleton) measured in the same sample.
+(``world.step()`` of the same skeleton) measured in the same sample, both as this
+thread's CPU time (`time.thread_time`: other processes' time slices on a shared machine
+do not enter the ratio; the real-time factor is wall time).
 
 ``python -m flycore.benchmarks.closed_loop [--against CHECKOUT]``: with ``--against``,
 the same measurement of another checkout of flycore (say the previous main, ``git
@@ -38,15 +40,15 @@ def _sampler(name: str, seconds: float):
 
     def sample() -> dict[str, float]:
         n = round(seconds / sim.plant.dt)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         sim.advance(seconds)
-        loop = time.perf_counter() - t0
+        wall, loop = time.perf_counter() - t0, time.thread_time() - c0
         step = bare_world.step
-        t0 = time.perf_counter()
+        c0 = time.thread_time()
         for _ in range(n):
             step()
-        bare = time.perf_counter() - t0
-        return {"real_time_factor": seconds / loop, "step_over_bare": loop / bare}
+        bare = time.thread_time() - c0
+        return {"real_time_factor": seconds / wall, "step_over_bare": loop / bare}
 
     return sample
 
@@ -83,12 +85,14 @@ bare = Plant(load(preset)).world
 sim.advance(seconds)
 for _ in range(repeats):
     n = round(seconds / sim.plant.dt)
-    t0 = time.perf_counter(); sim.advance(seconds); loop = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
+    sim.advance(seconds)
+    wall, loop = time.perf_counter() - t0, time.thread_time() - c0
+    c0 = time.thread_time()
     for _ in range(n):
         bare.step()
-    b = time.perf_counter() - t0
-    print(json.dumps({"real_time_factor": seconds / loop, "step_over_bare": loop / b}))
+    b = time.thread_time() - c0
+    print(json.dumps({"real_time_factor": seconds / wall, "step_over_bare": loop / b}))
 """
 
 

@@ -21,7 +21,8 @@ def bench_plant(seconds: float = 0.1, repeats: int = 5) -> dict:
 
     Each repeat times `seconds` of simulated flight, then as many bare ``world.step()``
     calls of the same skeleton. Keys: ``dt`` (s), ``plant_step_us`` (µs per full plant
-    step), ``bare_step_us`` (µs per bare step), ``plant_to_bare_ratio``,
+    step), ``bare_step_us`` (µs per bare step), ``plant_to_bare_ratio`` (of the two as
+    this thread's CPU time, so other processes' time slices do not enter it),
     ``plant_real_time_factor`` (simulated s per wall s); each timed key has median, min,
     max over the repeats (benchmarks.stats).
     """
@@ -29,16 +30,17 @@ def bench_plant(seconds: float = 0.1, repeats: int = 5) -> dict:
     n = max(1000, round(seconds / plant.dt))
 
     def sample() -> dict[str, float]:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         plant.step(n)
-        full = (time.perf_counter() - t0) / n
-        t0 = time.perf_counter()
+        full, full_cpu = (time.perf_counter() - t0) / n, (time.thread_time() - c0) / n
+        t0, c0 = time.perf_counter(), time.thread_time()
         for _ in range(n):
             plant.world.step()
-        bare = (time.perf_counter() - t0) / n
+        bare, bare_cpu = (time.perf_counter() - t0) / n, (time.thread_time() - c0) / n
         plant.reset()  # every repeat flies the same first `seconds`
         return {"plant_step_us": full * 1e6, "bare_step_us": bare * 1e6,
-                "plant_to_bare_ratio": full / bare, "plant_real_time_factor": plant.dt / full}
+                "plant_to_bare_ratio": full_cpu / bare_cpu,
+                "plant_real_time_factor": plant.dt / full}
 
     return {"dt": constant(plant.dt, "s"), **repeat(sample, UNITS, repeats)}
 
