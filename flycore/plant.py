@@ -545,6 +545,11 @@ class Plant:
         self.params[S_SAMPLE_PERIOD] = period
         self.state_vector[ST_SAMPLES] = 0
 
+    @property
+    def sample_period(self) -> int:
+        """Steps between the rows `sample_body_rates` keeps (0: none kept)."""
+        return int(self.params[S_SAMPLE_PERIOD])
+
     def body_rate_samples(self) -> np.ndarray:
         """The rows kept since the last call, oldest first (a view, valid until the next
         `step`), and forget them."""

@@ -60,6 +60,8 @@ def check_commands(commands: Any, controller: Any, t: float) -> None:
                               "flycore.kinematics.ModeCommands")
     for field in MODE_NAMES:
         v = getattr(commands, field)
+        if type(v) is float and math.isfinite(v):  # the usual case, without the ABC check
+            continue
         if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
             shown = repr(float(v)) if isinstance(v, numbers.Real) else repr(v)
             raise ControllerError(f"controller {name}: step() returned {field} = {shown} at "
@@ -175,6 +177,15 @@ class Simulation:
     @property
     def t(self) -> float:
         return self.plant.t
+
+    def periods(self) -> dict[str, int]:
+        """Physics steps between samples of each block: the tasks, and the halteres
+        (whose inputs the plant keeps at their rate)."""
+        out = {}
+        if self.halteres is not None:
+            out["halteres"] = self.plant.sample_period
+        out.update((task.name, task.period) for task in self.tasks)
+        return out
 
     def advance(self, duration: float, progress: Callable[[float], None] | None = None) -> None:
         """Run `duration` seconds (rounded to whole steps), blocks at their rates.

@@ -275,7 +275,7 @@ def test_loop_rates_of_docs_control_md():
 
     sim = Simulation(load("tunnel", duration=0.001, **{"sensors.halteres": True,
                                                        "vision.face_size": 8}))
-    periods = {task.name: task.period * sim.plant.dt for task in sim.tasks}
+    periods = {name: steps * sim.plant.dt for name, steps in sim.periods().items()}
     print(f"dt {sim.plant.dt} s; task periods {periods}")
     assert sim.plant.dt == 25e-6
     assert periods == pytest.approx({"halteres": 1e-4, "vision": 2e-3, "control": 1e-3,
