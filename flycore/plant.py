@@ -110,6 +110,13 @@ def _set_inertia(node, mp: morph.MassProperties) -> None:
     node.setMomentOfInertia(i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2])
 
 
+# The keys of `Plant.state` (docs/conventions.md), in recording order.
+STATE_NAMES = (
+    "t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw",
+    "roll_rate", "pitch_rate", "yaw_rate", "force_x", "force_y", "force_z",
+    "roll_torque", "pitch_torque", "yaw_torque", "wing_phase", "frequency",
+)
+
 # Indices into the per-step output vector `Plant.out`.
 OUT_FORCE = slice(0, 3)      # total aerodynamic force (N, world)
 OUT_MOMENT = slice(3, 6)     # total aerodynamic moment about the body COM (N·m, world)
@@ -629,23 +636,19 @@ class Plant:
 
     def state(self) -> dict[str, float]:
         """Named state of the body (docs/conventions.md) and the last aerodynamic wrench."""
+        return dict(zip(STATE_NAMES, self.state_values(), strict=True))
+
+    def state_values(self) -> list[float]:
+        """The values of `state`, in `STATE_NAMES` order (for a recorder row)."""
         q = self.skel.getPositions()
         dq = self.skel.getVelocities()
         r = exp_so3(q[0:3])
         roll, pitch, yaw = euler_zyx(r)
         wx, wy, wz = (r.T @ dq[0:3]).tolist()
         tx, ty, tz = (r.T @ self.out[OUT_MOMENT]).tolist()
-        x, y, z, vx, vy, vz = q[3:6].tolist() + dq[3:6].tolist()
-        fx, fy, fz = self.out[OUT_FORCE].tolist()
-        return {
-            "t": self.t, "x": x, "y": y, "z": z, "vx": vx, "vy": vy, "vz": vz,
-            "roll": roll, "pitch": pitch, "yaw": yaw,
-            "roll_rate": wx, "pitch_rate": -wy, "yaw_rate": wz,  # named_rates
-            "force_x": fx, "force_y": fy, "force_z": fz,
-            "roll_torque": tx, "pitch_torque": -ty, "yaw_torque": tz,
-            "wing_phase": self.phase,
-            "frequency": self.frequency,
-        }
+        return [self.t, *q[3:6].tolist(), *dq[3:6].tolist(), roll, pitch, yaw,
+                wx, -wy, wz,  # named_rates
+                *self.out[OUT_FORCE].tolist(), tx, -ty, tz, self.phase, self.frequency]
 
     def wing_rotations(self) -> list[np.ndarray]:
         """Current wing → body rotations (from DART's joint positions)."""

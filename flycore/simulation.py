@@ -12,7 +12,6 @@ import copy
 import difflib
 import math
 import numbers
-import operator
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -25,16 +24,12 @@ from flycore.halteres import Halteres, stroke_fundamental_phase
 from flycore.kinematics import MODE_NAMES, ModeCommands
 from flycore.motion_vision import Vision
 from flycore.perturbations import compile_pulses
-from flycore.plant import OUT_OMEGA, OUT_SMOOTH, Divergence, Plant
+from flycore.plant import OUT_OMEGA, OUT_SMOOTH, STATE_NAMES, Divergence, Plant
 from flycore.recorder import Recorder
 from flycore.rotations import euler_zyx, exp_so3, log_so3, named_rates
 from flycore.scenario import Scenario, ScenarioError
 
-STATE_COLUMNS = [
-    "t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw",
-    "roll_rate", "pitch_rate", "yaw_rate", "force_x", "force_y", "force_z",
-    "roll_torque", "pitch_torque", "yaw_torque", "wing_phase", "frequency",
-]
+STATE_COLUMNS = list(STATE_NAMES)
 HALTERE_COLUMNS = ["haltere_roll_rate", "haltere_pitch_rate", "haltere_yaw_rate"]
 VISION_COLUMNS = ["wfi", "stripe_angle", "forward_flow"]
 ESTIMATE_NAMES = ["roll_rate", "pitch_rate", "yaw_rate", "forward_velocity",
@@ -163,7 +158,6 @@ class Simulation:
         self.tasks.append(Task("record", steps_for(scenario.record.interval, dt,
                                                    "record.interval"), self._record))
         self.recorder = Recorder(self.columns, window=window)
-        self._row = operator.itemgetter(*self.columns)  # signals() in column order
         try:
             if self.halteres is not None:  # the first sample, at t = 0
                 p = self.plant
@@ -276,7 +270,8 @@ class Simulation:
         (``forward_flow / forward_flow_gain``, m/s) instead."""
         smooth = self.plant.out[OUT_SMOOTH].tolist()
         vx, vy, vz = smooth[3:6]
-        _, pitch, yaw = euler_zyx(self.plant.body_rotation())
+        rotation = self.plant.body_rotation()
+        _, pitch, yaw = euler_zyx(rotation)
         c, s = math.cos(yaw), math.sin(yaw)
         est = {
             "roll_rate": smooth[0], "pitch_rate": -smooth[1], "yaw_rate": smooth[2],
@@ -289,16 +284,18 @@ class Simulation:
         if sensing is not None and sensing.velocity == "visual":
             est["forward_velocity"] = self.visual["forward_flow"] / sensing.forward_flow_gain
         if sensing is not None and sensing.rates == "wingbeat":
-            est["roll_rate"], est["pitch_rate"], est["yaw_rate"] = self._wingbeat_rates()
+            est["roll_rate"], est["pitch_rate"], est["yaw_rate"] = self._wingbeat_rates(
+                rotation)
         return est
 
-    def _wingbeat_rates(self) -> np.ndarray:
+    def _wingbeat_rates(self, rotation: np.ndarray) -> np.ndarray:
         """Named body rates of the net rotation over the last wingbeat (1/f₀, in control
         samples): log(R(t − T)ᵀ R(t)) / T, in the body frame. Zero until a whole wingbeat
-        of attitudes is held: part of a wingbeat carries its ripple (≈ 16 rad/s rms)."""
+        of attitudes is held: part of a wingbeat carries its ripple (≈ 16 rad/s rms).
+        `rotation`: the body's now (body → world)."""
         period = self.control_period * self.plant.dt
         n = max(1, round(1.0 / (self.plant.f0 * period)))
-        self.attitudes.append(exp_so3(self.plant.skel.getPositions()[0:3]))
+        self.attitudes.append(rotation)
         del self.attitudes[:-(n + 1)]
         if len(self.attitudes) <= n:
             return np.zeros(3)
@@ -372,7 +369,19 @@ class Simulation:
         return s
 
     def _record(self) -> None:
-        self.recorder.append(np.array(self._row(self.signals())))
+        # signals()' values in column order, built as a list (no dict per row)
+        row = self.plant.state_values()
+        if self.halteres is not None:
+            row += self.halteres.estimate.tolist()
+        if self.vision is not None:
+            row += [self.visual[name] for name in VISION_COLUMNS]
+        if self.controller is not None:
+            est = self.estimates
+            row += [est.get(name, math.nan) for name in ESTIMATE_NAMES]
+            sig = getattr(self.controller, "signals", {})
+            row += [sig.get(name, math.nan) for name in SETPOINT_COLUMNS]
+            row += self.plant.modes.tolist()
+        self.recorder.append(np.array(row))
 
     # --- snapshots ---------------------------------------------------------------
     def snapshot(self) -> dict:

@@ -31,3 +31,14 @@ def test_bench_json_gives_every_key_a_unit_and_timings_a_spread(capsys, monkeypa
     assert us["repeats"] == 3 and us["min"] <= us["median"] <= us["max"]
     assert out["real_time_factor"]["median"] * out["rate"]["value"] == pytest.approx(
         out["steps_per_second"]["median"], rel=1e-12)
+
+
+def test_closed_loop_bench_gives_each_preset_its_step_over_the_bare_step():
+    from flycore.benchmarks.closed_loop import PRESETS, bench_closed_loop
+
+    out = bench_closed_loop(seconds=0.001, repeats=2)
+    for name in PRESETS:
+        entry = out[f"{name}_step_over_bare"]
+        assert entry["unit"] == "× bare step" and entry["repeats"] == 2
+        assert 0 < entry["min"] <= entry["median"] <= entry["max"]
+        assert f"{name}_real_time_factor" in out
