@@ -78,15 +78,23 @@ assert flycore.__file__.startswith(sys.argv[1]), flycore.__file__
 from flycore.plant import Plant
 from flycore.scenario import load
 from flycore.simulation import Simulation
-preset = sys.argv[1] + "/presets/" + sys.argv[2] + ".yaml"
 seconds, repeats = float(sys.argv[3]), int(sys.argv[4])
-sim = Simulation(load(preset))
-bare = Plant(load(preset)).world
-sim.advance(seconds)
+if sys.argv[2] == "plant":  # the free plant alone, as benchmarks.plant
+    from flycore.scenario import Scenario
+    plant = Plant(Scenario())
+    advance, dt = plant.step, plant.dt
+    bare = Plant(Scenario()).world
+else:
+    sim = Simulation(load(sys.argv[1] + "/presets/" + sys.argv[2] + ".yaml"))
+    advance, dt = (lambda n: sim.advance(n * sim.plant.dt)), sim.plant.dt
+    bare = Plant(load(sys.argv[1] + "/presets/" + sys.argv[2] + ".yaml")).world
+n = round(seconds / dt)
+advance(n)
 for _ in range(repeats):
-    n = round(seconds / sim.plant.dt)
+    if sys.argv[2] == "plant":
+        plant.reset()  # every repeat flies the same first `seconds`, as benchmarks.plant
     t0, c0 = time.perf_counter(), time.thread_time()
-    sim.advance(seconds)
+    advance(n)
     wall, loop = time.perf_counter() - t0, time.thread_time() - c0
     c0 = time.thread_time()
     for _ in range(n):
@@ -109,13 +117,13 @@ def _run_child(checkout: Path, name: str, seconds: float, repeats: int) -> list[
 
 
 def compare(against: Path, rounds: int = 3, seconds: float = 0.2, repeats: int = 3) -> dict:
-    """Each preset's figures here and in the checkout `against`, in turns: `rounds`
-    times this one then that one (a fresh process each, `repeats` chunks each after a
-    warm-up chunk). {preset: {key: {"this": summary, "against": summary, "ratio":
-    this/against of the medians}}}."""
+    """Each preset's figures (and the free plant's, as "plant") here and in the
+    checkout `against`, in turns: `rounds` times this one then that one (a fresh process
+    each, `repeats` chunks each after a warm-up chunk). {preset: {key: {"this": summary,
+    "against": summary, "ratio": this/against of the medians}}}."""
     here = Path(__file__).resolve().parent.parent
     out = {}
-    for name in PRESETS:
+    for name in ("plant", *PRESETS):
         runs: dict[str, list[dict]] = {"this": [], "against": []}
         for _ in range(rounds):
             runs["this"] += _run_child(here, name, seconds, repeats)
