@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from flycore import morphology as morph
-from flycore.aero import BladeElements, body_wrench, wing_element_forces
+from flycore.aero import BladeElements, body_wrench_into, wing_element_forces_into
 from flycore.kinematics import (
     Baseline,
     ModeCommands,
@@ -42,7 +42,6 @@ from flycore.rotations import (
     log_so3_into,
     matmul3_into,
     matvec3_into,
-    named_rates,
     rotation_from_euler,
 )
 from flycore.scenario import Scenario
@@ -111,6 +110,13 @@ def _set_inertia(node, mp: morph.MassProperties) -> None:
     node.setMomentOfInertia(i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2])
 
 
+# The keys of `Plant.state` (docs/conventions.md), in recording order.
+STATE_NAMES = (
+    "t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw",
+    "roll_rate", "pitch_rate", "yaw_rate", "force_x", "force_y", "force_z",
+    "roll_torque", "pitch_torque", "yaw_torque", "wing_phase", "frequency",
+)
+
 # Indices into the per-step output vector `Plant.out`.
 OUT_FORCE = slice(0, 3)      # total aerodynamic force (N, world)
 OUT_MOMENT = slice(3, 6)     # total aerodynamic moment about the body COM (N·m, world)
@@ -125,41 +131,104 @@ OUT_SIZE = 21
 
 
 # Layout of the packed scalar parameters `scal` and coefficient rows `coef` of
-# `plant_kernel` (packed so the kernel's call costs few argument conversions).
+# `plant_kernel`; they lead its one parameter vector `params` (`pack_parameters`).
 S_F0, S_STROKE_MEAN, S_AMPLITUDE, S_STROKE_PLANE, S_RHO, S_CR = 0, 1, 2, 3, 4, 5
 S_USE_ROT, S_USE_ADDED, S_BODY_ON, S_KP, S_KN, S_AREA, S_LENGTH = 6, 7, 8, 9, 10, 11, 12
-S_SMOOTH = 13
+S_SMOOTH, S_DT, S_WINGS, S_ELEMENTS, S_KNOTS, S_SAMPLE_PERIOD = 13, 14, 15, 16, 17, 18
+N_SCAL = 19
 C_LIFT, C_DRAG, C_CP, C_MOMENT_SIN, C_MOMENT_COS = 0, 1, 2, 3, 4
+N_COEF = 5 * 4
+# The kernel's mutable state, one vector `state` (`state_size`): [clock (2): wingbeat
+# phase (cycles), dt of the previous aero evaluation; modes (5); the count of body-rate
+# samples taken (`Plant.sample_body_rates`); prev_speed (wings ×
+# elements); cmd (ndof); out (OUT_SIZE); element forces, element points (wings ×
+# elements × 3 each)]. Two arrays instead of sixteen: a numba call costs ≈ 0.15 µs per
+# array argument, as much as a third of the kernel's arithmetic.
 
 
-@njit(cache=True)
-def plant_kernel(
-    q, dq, t, dt, clock, modes, coeffs, scal, coef, geom, hinges, prev_speed, wind_table,
-    pulses, cmd, out, forces, points,
-):
+def pack_parameters(scal, coef, hinges, geom, coeffs) -> np.ndarray:
+    """One float64 vector [scal (N_SCAL), coef (5, 4), hinges (wings, 4),
+    geom (wings, 4, elements), spline coefficients (3, 4, knots)] (`unpack_parameters`)."""
+    scal = np.array(scal, dtype=float)
+    scal[S_WINGS], scal[S_ELEMENTS], scal[S_KNOTS] = geom.shape[0], geom.shape[2], coeffs.shape[2]
+    return np.concatenate([scal, np.ravel(coef), np.ravel(hinges), np.ravel(geom),
+                           np.ravel(coeffs)]).astype(float)
+
+
+ST_SAMPLES = 7  # index of the sample count in the state
+
+
+def state_size(wings: int, elements: int, ndof: int) -> int:
+    return 8 + wings * elements * 7 + ndof + OUT_SIZE
+
+
+@njit(cache=True, inline="always")
+def unpack_parameters(params):
+    """Views (scal, coef, hinges, geom, coeffs) of a `pack_parameters` vector."""
+    scal = params[0:N_SCAL]
+    nw, ne, nk = int(scal[S_WINGS]), int(scal[S_ELEMENTS]), int(scal[S_KNOTS])
+    o = N_SCAL + N_COEF
+    coef = params[N_SCAL:o].reshape((5, 4))
+    hinges = params[o:o + 4 * nw].reshape((nw, 4))
+    o += 4 * nw
+    geom = params[o:o + 4 * nw * ne].reshape((nw, 4, ne))
+    o += 4 * nw * ne
+    coeffs = params[o:o + 12 * nk].reshape((3, 4, nk))
+    return scal, coef, hinges, geom, coeffs
+
+
+@njit(cache=True, inline="always")
+def unpack_state(state, wings, elements, ndof):
+    """Views (clock, modes, prev_speed, cmd, out, forces, points) of the kernel state."""
+    we = wings * elements
+    o = 8 + we
+    prev_speed = state[8:o].reshape((wings, elements))
+    cmd = state[o:o + ndof]
+    o += ndof
+    out = state[o:o + OUT_SIZE]
+    o += OUT_SIZE
+    forces = state[o:o + 3 * we].reshape((wings, elements, 3))
+    points = state[o + 3 * we:o + 6 * we].reshape((wings, elements, 3))
+    return state[0:2], state[2:7], prev_speed, cmd, out, forces, points
+
+
+@njit(cache=True, error_model="numpy")
+def plant_kernel(q, dq, steps, params, state, wind_table, pulses, samples):
     """One plant step's arithmetic. Returns 0; 1 if the state is non-finite, 2 if the
     commands it computed are (the step is then not taken).
 
     q, dq : DART positions and velocities ([log R_body, p_body, wings' log R_rel] and
         [ω_body world, v_body world, wings' ω_rel in the wing frame])
-    clock : [wingbeat phase (cycles), dt of the previous aero evaluation]; updated
-    modes : (5,) deformation-mode commands (ModeCommands order)
-    coeffs : baseline spline coefficients; scal, coef : packed parameters (S_*, C_*)
-    geom : (wings, 4, elements) [r, Δr, c, x_le]; hinges : (wings, 4) [hinge (m), side]
+    steps : physics steps taken before this one (the step starts at t = steps·dt)
+    params : packed parameters (`pack_parameters`): scal, coef (S_*, C_*), hinges
+        (wings, 4) [hinge (m), side], geom (wings, 4, elements) [r, Δr, c, x_le],
+        baseline spline coefficients
+    state : the mutable state (`unpack_state`): clock [wingbeat phase (cycles), dt of
+        the previous aero evaluation] and prev_speed updated; modes (5,) deformation-mode
+        commands (ModeCommands order) read; the DART commands `cmd` (free joint:
+        generalised aerodynamic force [moment about the COM, force], world; wings: joint
+        velocity), `out` (OUT_*) and each wing's element forces and points written
     pulses : (n, 5) external torque pulses [start, end, τ body FLU] (flycore.perturbations)
-    Writes the DART commands `cmd` (free joint: generalised aerodynamic force
-    [moment about the COM, force], world; wings: joint velocity), `out` (OUT_*),
-    and each wing's element forces and points (`forces`, `points`: (wings, elements, 3)).
+    samples : (capacity, 6) body-rate samples, one row written after every
+        scal[S_SAMPLE_PERIOD]-th step (if > 0): [t, ω body FLU (rad/s), wing phase,
+        wing frequency], the haltere block's inputs (`Plant.sample_body_rates`)
     """
+    scal, coef, hinges, geom, coeffs = unpack_parameters(params)
+    clock, modes, prev_speed, cmd, out, forces, points = unpack_state(
+        state, hinges.shape[0], geom.shape[2], q.shape[0])
+    dt = scal[S_DT]
+    t = steps * dt
     for i in range(q.shape[0]):
         if not (math.isfinite(q[i]) and math.isfinite(dq[i])):
             return 1
-    # Scratch for the per-wing 3 × 3 and 3-vector work: one allocation each per step.
-    mats = np.empty((5, 3, 3))
+    # Scratch for the 3 × 3, 3-vector and wrench work: the step's one allocation.
+    scratch = np.empty(45 + 24 + 12)
+    mats = scratch[0:45].reshape((5, 3, 3))
     r_body, r_rel, r_wing, r_des, r_step = mats[0], mats[1], mats[2], mats[3], mats[4]
-    vecs = np.empty((8, 3))
+    vecs = scratch[45:69].reshape((8, 3))
     w_rel, arm, w_wing, origin, v_origin, angles, step_rotation, w_local = (
         vecs[0], vecs[1], vecs[2], vecs[3], vecs[4], vecs[5], vecs[6], vecs[7])
+    total, wing = scratch[69:75], scratch[75:81]  # [force, moment]: all, one wing
     exp_so3_into(q[0:3], r_body)
     p_body = q[3:6]
     w_body = dq[0:3]
@@ -167,12 +236,13 @@ def plant_kernel(
     wind = wind_velocity(wind_table, t, p_body)
     rho = scal[S_RHO]
     if scal[S_BODY_ON]:
-        f_tot, m_tot = body_wrench(
+        body_wrench_into(
             r_body, v_body, wind, rho, scal[S_KP], scal[S_KN], scal[S_AREA], scal[S_LENGTH],
-            coef[C_MOMENT_SIN], coef[C_MOMENT_COS],
+            coef[C_MOMENT_SIN], coef[C_MOMENT_COS], total,
         )
     else:
-        f_tot, m_tot = np.zeros(3), np.zeros(3)
+        total[:] = 0.0
+    f_tot, m_tot = total[0:3], total[3:6]
     phase_next = clock[0] + (scal[S_F0] + modes[3]) * dt
     f_wings = out[6:9]
     f_wings[:] = 0.0
@@ -189,13 +259,14 @@ def plant_kernel(
         v_origin[0] = v_body[0] + w_body[1] * arm[2] - w_body[2] * arm[1]
         v_origin[1] = v_body[1] + w_body[2] * arm[0] - w_body[0] * arm[2]
         v_origin[2] = v_body[2] + w_body[0] * arm[1] - w_body[1] * arm[0]
-        f, m = wing_element_forces(
+        wing_element_forces_into(
             r_wing, origin, v_origin, w_wing, wind, side,
             geom[k, 0], geom[k, 1], geom[k, 2], geom[k, 3],
             rho, coef[C_LIFT], coef[C_DRAG], scal[S_CR], coef[C_CP],
             scal[S_USE_ROT] != 0, scal[S_USE_ADDED] != 0, prev_speed[k], clock[1],
-            forces[k], points[k],
+            forces[k], points[k], wing,
         )
+        f, m = wing[0:3], wing[3:6]
         # The wing's wrench moved to the COM: moment m + arm × f.
         m_tot[0] += m[0] + arm[1] * f[2] - arm[2] * f[1]
         m_tot[1] += m[1] + arm[2] * f[0] - arm[0] * f[2]
@@ -235,6 +306,16 @@ def plant_kernel(
     for i in range(cmd.shape[0]):  # DART warns on (and ignores) a non-finite command
         if not math.isfinite(cmd[i]):
             return 2
+    period = int(scal[S_SAMPLE_PERIOD])
+    if period > 0 and (steps + 1) % period == 0:
+        n = int(state[ST_SAMPLES])
+        if n < samples.shape[0]:  # Plant.step makes room; this guards the memory
+            row = samples[n]
+            row[0] = (steps + 1) * dt
+            row[1], row[2], row[3] = w_local[0], w_local[1], w_local[2]
+            row[4] = phase_next
+            row[5] = scal[S_F0] + modes[3]
+            state[ST_SAMPLES] = n + 1
     return 0
 
 
@@ -318,8 +399,9 @@ class Plant:
         )
         wp, bp = a.wing, a.body
         b = self.baseline
-        scal = np.zeros(14)
+        scal = np.zeros(N_SCAL)
         scal[S_SMOOTH] = 1.0 - math.exp(-self.dt / self.smoothing)
+        scal[S_DT] = self.dt
         scal[[S_F0, S_STROKE_MEAN, S_AMPLITUDE, S_STROKE_PLANE]] = (
             self.f0, b.stroke_mean, b.stroke_amplitude, self.stroke_plane_angle)
         scal[[S_RHO, S_CR, S_USE_ROT, S_USE_ADDED]] = (
@@ -330,7 +412,23 @@ class Plant:
         coef[C_LIFT], coef[C_DRAG] = wp.lift, wp.drag
         coef[C_CP, :2] = wp.center_of_pressure
         coef[C_MOMENT_SIN], coef[C_MOMENT_COS] = bp.moment_sin, bp.moment_cos
-        self.scal, self.coef = scal, coef
+        self.params = pack_parameters(scal, coef, self.hinges, self.geom, b.coeffs)
+        nw, ne = self.geom.shape[0], self.geom.shape[2]
+        o = N_SCAL + N_COEF
+        self.scal, self.coef = self.params[:N_SCAL], self.params[N_SCAL:o].reshape(5, 4)
+        # The kernel's state and its views (`unpack_state`), written in place only.
+        self.state_vector = np.zeros(state_size(nw, ne, self.ndof))
+        st, we = self.state_vector, nw * ne
+        self.clock, self.modes = st[0:2], st[2:7]
+        self.prev_speed = st[8:8 + we].reshape(nw, ne)
+        o = 8 + we
+        self.cmd = st[o:o + self.ndof]
+        o += self.ndof
+        self.out = st[o:o + OUT_SIZE]
+        o += OUT_SIZE
+        self.element_forces = st[o:o + 3 * we].reshape(nw, ne, 3)
+        self.element_points = st[o + 3 * we:o + 6 * we].reshape(nw, ne, 3)
+        self._samples = np.zeros((0, 6))
         self.wind_table = self.scenario.wind.compile()
         self.pulse_table = compile_pulses(self.scenario.perturbations)
 
@@ -340,13 +438,8 @@ class Plant:
         ini = self.scenario.initial
         self.t = 0.0
         self.steps = 0
-        self.modes = np.zeros(5)
-        self.clock = np.array([ini.wing_phase, 0.0])
-        self.prev_speed = np.zeros(self.geom.shape[::2])
-        self.cmd = np.zeros(self.ndof)
-        self.out = np.zeros(OUT_SIZE)
-        self.element_forces = np.zeros(self.prev_speed.shape + (3,))
-        self.element_points = np.zeros(self.prev_speed.shape + (3,))
+        self.state_vector[:] = 0.0
+        self.clock[0] = ini.wing_phase
         self.r0 = rotation_from_euler(
             math.radians(ini.roll_deg), math.radians(ini.body_angle_deg),
             math.radians(ini.heading_deg),
@@ -378,6 +471,7 @@ class Plant:
 
     def _set_start(self, q: np.ndarray, dq: np.ndarray) -> None:
         self.t, self.steps = 0.0, 0
+        self.state_vector[ST_SAMPLES] = 0
         self.clock[:] = (self.scenario.initial.wing_phase, 0.0)
         self.prev_speed[:] = 0.0
         self.out[:] = 0.0
@@ -445,17 +539,45 @@ class Plant:
     def set_modes(self, commands: ModeCommands) -> ModeCommands:
         """Apply deformation-mode commands, clamped to the limits; returns what was applied."""
         applied = commands.clamped(self.limits)
-        self.modes = applied.as_array()
+        self.modes[:] = applied.as_array()  # in place: a view of the kernel's state
         return applied
 
     # --- stepping ----------------------------------------------------------------
+    def sample_body_rates(self, period: int) -> None:
+        """From now on, keep a row [t (s), ω body FLU (rad/s), wing phase (cycles), wing
+        frequency (Hz)] after every `period`-th step (0: stop): the inputs of a block
+        sampled at that rate, taken in the kernel so that sampling costs no Python per
+        sample. ω is the body angular velocity the step's aerodynamics used (`OUT_OMEGA`);
+        `body_rate_samples` hands the rows over."""
+        self.params[S_SAMPLE_PERIOD] = period
+        self.state_vector[ST_SAMPLES] = 0
+
+    @property
+    def sample_period(self) -> int:
+        """Steps between the rows `sample_body_rates` keeps (0: none kept)."""
+        return int(self.params[S_SAMPLE_PERIOD])
+
+    def body_rate_samples(self) -> np.ndarray:
+        """The rows kept since the last call, oldest first (a view, valid until the next
+        `step`), and forget them."""
+        n = int(self.state_vector[ST_SAMPLES])
+        self.state_vector[ST_SAMPLES] = 0
+        return self._samples[:n]
+
     def step(self, n: int = 1) -> None:
         """Advance n physics steps with the current mode commands."""
+        period = int(self.params[S_SAMPLE_PERIOD])
+        if period:  # room for the rows these steps keep
+            need = int(self.state_vector[ST_SAMPLES]) + n // period + 1
+            if need > self._samples.shape[0]:
+                grown = np.zeros((max(need, 2 * self._samples.shape[0]), 6))
+                grown[:self._samples.shape[0]] = self._samples
+                self._samples = grown
         skel, world = self.skel, self.world
-        fixed = (self.baseline.coeffs, self.scal, self.coef, self.geom, self.hinges,
-                 self.prev_speed, self.wind_table, self.pulse_table, self.cmd, self.out,
-                 self.element_forces, self.element_points)
-        cmd, clock, modes, dt = self.cmd, self.clock, self.modes, self.dt
+        params, state, wind, pulses, samples = (self.params, self.state_vector,
+                                                self.wind_table, self.pulse_table,
+                                                self._samples)
+        cmd, dt = self.cmd, self.dt
         constrained = self.scenario.body_motion.kind != "free"
         kernel, get_q, get_dq = plant_kernel, skel.getPositions, skel.getVelocities
         set_cmd, world_step = skel.setCommands, world.step
@@ -463,7 +585,7 @@ class Plant:
         for _ in range(n):
             q = get_q()
             dq = get_dq()
-            if kernel(q, dq, steps * dt, dt, clock, modes, *fixed):
+            if kernel(q, dq, steps, params, state, wind, pulses, samples):
                 self.steps, self.t = steps, steps * dt
                 raise Divergence(self._divergence_message(q, dq))
             set_cmd(cmd)
@@ -514,24 +636,19 @@ class Plant:
 
     def state(self) -> dict[str, float]:
         """Named state of the body (docs/conventions.md) and the last aerodynamic wrench."""
+        return dict(zip(STATE_NAMES, self.state_values(), strict=True))
+
+    def state_values(self) -> list[float]:
+        """The values of `state`, in `STATE_NAMES` order (for a recorder row)."""
         q = self.skel.getPositions()
         dq = self.skel.getVelocities()
         r = exp_so3(q[0:3])
         roll, pitch, yaw = euler_zyx(r)
-        rates = named_rates(r.T @ dq[0:3])
-        torque_body = r.T @ self.out[OUT_MOMENT]
-        return {
-            "t": self.t,
-            "x": q[3], "y": q[4], "z": q[5],
-            "vx": dq[3], "vy": dq[4], "vz": dq[5],
-            "roll": roll, "pitch": pitch, "yaw": yaw,
-            "roll_rate": rates[0], "pitch_rate": rates[1], "yaw_rate": rates[2],
-            "force_x": self.out[0], "force_y": self.out[1], "force_z": self.out[2],
-            "roll_torque": torque_body[0], "pitch_torque": -torque_body[1],
-            "yaw_torque": torque_body[2],
-            "wing_phase": self.phase,
-            "frequency": self.frequency,
-        }
+        wx, wy, wz = (r.T @ dq[0:3]).tolist()
+        tx, ty, tz = (r.T @ self.out[OUT_MOMENT]).tolist()
+        return [self.t, *q[3:6].tolist(), *dq[3:6].tolist(), roll, pitch, yaw,
+                wx, -wy, wz,  # named_rates
+                *self.out[OUT_FORCE].tolist(), tx, -ty, tz, self.phase, self.frequency]
 
     def wing_rotations(self) -> list[np.ndarray]:
         """Current wing → body rotations (from DART's joint positions)."""
