@@ -23,6 +23,7 @@ import scipy.sparse as sp
 from numba import njit
 from scipy.spatial import cKDTree
 
+from flycore.eye_map import EyeLattice
 from flycore.render import cubemap_directions, cubemap_solid_angles
 
 DELTA_PHI = math.radians(6.8)  # inter-ommatidial angle for the optics, paper §II.C.1
@@ -121,7 +122,8 @@ def _sample_runs(run_ptr, run_start, run_len, run_w, weights, pixels, out) -> No
 
 
 class CompoundEye:
-    """642 ommatidia with Gaussian acceptance, sampling a head-aligned cubemap.
+    """642 ommatidia (or a measured eye map's) with Gaussian acceptance, sampling a
+    head-aligned cubemap.
 
     Parameters
     ----------
@@ -140,6 +142,9 @@ class CompoundEye:
         Icosahedron subdivisions; 3 gives the paper's 642 ommatidia.
     project_each_level : bool
         Subdivision variant, see :func:`icosphere` (default: the paper's angle range).
+    lattice : flycore.eye_map.EyeLattice or None
+        A measured eye map instead of the icosphere (``delta_phi`` and ``subdivisions``
+        are then unused): its axes and neighbours, Δρ_i = k Δφ_i per ommatidium.
 
     Attributes
     ----------
@@ -162,15 +167,21 @@ class CompoundEye:
         cutoff: float = CUTOFF,
         subdivisions: int = 3,
         project_each_level: bool = False,
+        lattice: EyeLattice | None = None,
     ) -> None:
         if not (delta_phi > 0 and k > 0 and cutoff > 0):
             raise ValueError("delta_phi, k and cutoff must be positive")
         self.face_size = int(face_size)
-        self.delta_phi = float(delta_phi)
-        self.delta_rho = float(k * delta_phi)
         self.cutoff = float(cutoff)
-        self.axes, self.faces = icosphere(subdivisions, project_each_level)
-        self.edges = mesh_edges(self.faces)
+        if lattice is None:
+            self.delta_phi = float(delta_phi)
+            self.delta_rho = float(k * delta_phi)
+            self.axes, self.faces = icosphere(subdivisions, project_each_level)
+            self.edges = mesh_edges(self.faces)
+        else:  # a measured eye map: its own axes, neighbours and Δφ per ommatidium
+            self.delta_phi = np.asarray(lattice.delta_phi)
+            self.delta_rho = k * self.delta_phi
+            self.axes, self.edges, self.faces = lattice.axes, lattice.edges, None
         a, b = self.axes[self.edges[:, 0]], self.axes[self.edges[:, 1]]
         self.neighbour_angles = np.arccos(np.clip(np.sum(a * b, axis=1), -1.0, 1.0))
         self.weights = self._weight_map()
@@ -186,14 +197,14 @@ class CompoundEye:
     def _weight_map(self) -> sp.csr_matrix:
         dirs = cubemap_directions(self.face_size).reshape(-1, 3)
         omega = cubemap_solid_angles(self.face_size).reshape(-1)
-        radius = self.cutoff * self.delta_rho
-        chord = 2.0 * math.sin(radius / 2.0)
+        rho = np.broadcast_to(self.delta_rho, len(self.axes))  # one Δρ, or one per ommatidium
+        chord = [2.0 * math.sin(self.cutoff * float(r) / 2.0) for r in rho]
         tree = cKDTree(dirs)
         rows, cols, vals = [], [], []
         for o, axis in enumerate(self.axes):
-            idx = np.sort(np.asarray(tree.query_ball_point(axis, chord), dtype=np.int64))
+            idx = np.sort(np.asarray(tree.query_ball_point(axis, chord[o]), dtype=np.int64))
             zeta = np.arccos(np.clip(dirs[idx] @ axis, -1.0, 1.0))
-            w = acceptance(zeta, self.delta_rho) * omega[idx]
+            w = acceptance(zeta, rho[o]) * omega[idx]
             rows.append(np.full(idx.size, o))
             cols.append(idx)
             vals.append(w / w.sum())
