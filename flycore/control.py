@@ -211,6 +211,10 @@ class Sensing(_Config):
     # velocity is the translation neuron's `forward_flow` over `forward_flow_gain`
     # (measured by flycore.calibration.forward_flow_gain in the scene); lateral stays ideal.
     velocity: Literal["ideal", "visual"] = "ideal"
+    # Beyond the paper (issue 25): `hs` steers the tunnel/optomotor law (Eqs. 37–38) on the
+    # HS cells of flycore.lptc (left minus right, flycore.lptc.hs_yaw_signal) instead of
+    # the single wide-field neuron; needs motion_vision.lptc.
+    wide_field: Literal["wfi", "hs"] = "wfi"
     forward_flow_gain: float = Field(1.0, gt=0, le=1e9, allow_inf_nan=False,
                                      description="forward_flow per m/s (velocity: visual)")
     altitude: Literal["ideal"] = "ideal"

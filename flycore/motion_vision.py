@@ -45,6 +45,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from scipy import signal, special
 
 from flycore.eye import ACCEPTANCE_K, CUTOFF, DELTA_PHI, CompoundEye
+from flycore.eye_map import lattice_for, side_of
+from flycore.lptc import LPTCBank
 from flycore.render import CubemapRenderer
 from flycore.scene import CompiledScene, Scene
 
@@ -53,6 +55,15 @@ SIGMA = 0.32  # photoreceptor log-normal width, paper Eq. 14
 TAU = 0.035  # s, EMD delay low-pass time constant, paper Eq. 15
 N_WIDE_FIELD = 500  # EMDs pooled by the wide-field neuron, paper §II.C.1
 VISION_RATE = 500.0  # Hz; see the module docstring
+
+# Motion-detector parameter sets (`motion_vision.preset` of a scenario). fsee2008: the
+# authors' next model (Dickson, Straw & Dickinson 2008, AIAA J. 46:2150; its eye simulator
+# fsee): photoreceptor time to peak 20 ms and width 0.355 as measured in Drosophila
+# (Juusola & Hardie 2001, J. Gen. Physiol. 117:3), EMD delay τ = 35 ms.
+DETECTOR_PRESETS: dict[str, dict[str, float]] = {
+    "paper2006": {"t_p": T_P, "sigma": SIGMA, "tau": TAU},
+    "fsee2008": {"t_p": 0.020, "sigma": 0.355, "tau": 0.035},
+}
 
 
 class VisionParams(BaseModel):
@@ -476,13 +487,20 @@ class Vision:
     ----------
     scene : Scene or CompiledScene
     params : VisionParams
+    eye_map : ``paper2006`` (the icosphere) or ``buchner1971`` (:mod:`flycore.eye_map`)
+    lptc : also run the HS/VS bank (:mod:`flycore.lptc`); its outputs join `step`'s
     """
 
-    def __init__(self, scene: Scene | CompiledScene, params: VisionParams | None = None) -> None:
+    def __init__(self, scene: Scene | CompiledScene, params: VisionParams | None = None,
+                 eye_map: str = "paper2006", lptc: bool = False) -> None:
         p = params or VisionParams()
         self.params = p
         self.renderer = CubemapRenderer(scene, p.face_size)
-        self.eye = CompoundEye(p.face_size, p.delta_phi, p.acceptance_k, p.cutoff)
+        lattice = lattice_for(eye_map)
+        self.eye = CompoundEye(p.face_size, p.delta_phi, p.acceptance_k, p.cutoff,
+                               lattice=lattice)
+        self.lptc = (LPTCBank(self.eye.axes, self.eye.edges, side_of(self.eye.axes, lattice))
+                     if lptc else None)
         n = self.eye.n_ommatidia
         self.photoreceptors = Photoreceptors(n, p.rate, p.t_p, p.sigma)
         self.emds = EMDArray(self.eye.edges, p.rate, p.tau)
@@ -531,7 +549,8 @@ class Vision:
             ``wfi``: the wide-field neuron (arbitrary units, luminance² scale; sign as in
             the module docstring); ``stripe_angle``: σ (rad), NaN if no stripe is seen;
             ``forward_flow``: the translation neuron (same units, > 0 for forward
-            translation; :class:`TranslationNeuron`).
+            translation; :class:`TranslationNeuron`); with the bank on, each HS/VS cell
+            by its column name (:data:`flycore.lptc.COLUMNS`).
         """
         R = np.asarray(R_world_from_head, dtype=np.float64)
         self._look_into(position, R)
@@ -542,8 +561,11 @@ class Vision:
         self._emd = self.emds.step(v)
         wfi = self.wide_field(self._emd)
         up = R[2] if self.params.stripe_uses_attitude else None  # world z in the head frame
-        return {"wfi": wfi, "stripe_angle": self.stripe.step(self._rgb, up),
-                "forward_flow": self.translation(self._emd)}
+        out = {"wfi": wfi, "stripe_angle": self.stripe.step(self._rgb, up),
+               "forward_flow": self.translation(self._emd)}
+        if self.lptc is not None:
+            out.update(self.lptc.outputs(self._emd))
+        return out
 
     def _look_into(self, position: np.ndarray, R: np.ndarray) -> None:
         self.renderer.render_into(position, R, self._pixels)

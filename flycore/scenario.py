@@ -30,9 +30,10 @@ from pydantic import (
 from flycore import error_messages
 from flycore.aero import BodyAeroParams, WingAeroParams
 from flycore.control import ControllerConfig
+from flycore.eye_map import EyeMap
 from flycore.halteres import HaltereParams
 from flycore.kinematics import TableError, check_columns, table_samples
-from flycore.motion_vision import VisionParams
+from flycore.motion_vision import DETECTOR_PRESETS, VisionParams
 from flycore.perturbations import TorquePulse
 from flycore.scene import Scene
 from flycore.wind import Vector, Wind
@@ -293,6 +294,26 @@ class SensorsConfig(_Strict):
         "ommatidium's luminance (0–1) before the photoreceptors, every vision sample")
 
 
+class EyeConfig(_Strict):
+    """Which eye map the compound eye has (flycore.eye_map): the paper's 642-axis
+    icosphere, or Drosophila's measured 2 × 699 ommatidia (Buchner 1971)."""
+
+    map: EyeMap = "paper2006"
+
+
+class MotionVisionConfig(_Strict):
+    """The motion detectors' parameter set and the HS/VS bank (docs/sensors.md).
+
+    `preset` fsee2008 sets ``vision.t_p``, ``vision.sigma`` and ``vision.tau`` to its values
+    (flycore.motion_vision.DETECTOR_PRESETS; a ``vision`` value other than the preset's or
+    the paper's is refused as a conflict); paper2006 leaves them as ``vision`` gives them
+    (the paper's by default). `lptc` adds the HS and VS cells (flycore.lptc), each a
+    recorded column (``lptc_hsn_left`` …)."""
+
+    preset: Literal["paper2006", "fsee2008"] = "paper2006"
+    lptc: bool = False
+
+
 class Scenario(_Strict):
     name: str = "custom"
     description: str = ""
@@ -316,6 +337,8 @@ class Scenario(_Strict):
     sensors: SensorsConfig = Field(default_factory=SensorsConfig)
     halteres: HaltereParams = Field(default_factory=HaltereParams)
     vision: VisionParams = Field(default_factory=VisionParams)
+    eye: EyeConfig = Field(default_factory=EyeConfig)
+    motion_vision: MotionVisionConfig = Field(default_factory=MotionVisionConfig)
     scene: Scene | SceneFactory | None = Field(
         None, description="visual environment: a Scene document or a named demo scene")
     scene_motion: SceneMotion = Field(default_factory=SceneMotion)
@@ -333,6 +356,23 @@ class Scenario(_Strict):
 
             table = read_table(self.body_motion.table, self.body_motion.obj_id)
             check_duration(self.duration, table.duration, self.dt)
+        return self
+
+    @model_validator(mode="after")
+    def _detector_preset(self) -> Scenario:
+        preset = DETECTOR_PRESETS[self.motion_vision.preset]
+        if self.motion_vision.preset == "paper2006":
+            return self  # vision.t_p, sigma, tau as given (the paper's by default)
+        for name, value in preset.items():
+            # A value other than the preset's and the paper's default (a dumped document
+            # carries the default) is a choice the preset would silently overrule.
+            given = getattr(self.vision, name)
+            if given not in (value, type(self.vision).model_fields[name].default):
+                raise ValueError(f"vision.{name} = {getattr(self.vision, name)} conflicts "
+                                 f"with motion_vision.preset {self.motion_vision.preset} "
+                                 f"({name} = {value}); drop one")
+        # VisionParams is frozen; set the field without re-running these validators.
+        self.__dict__["vision"] = self.vision.model_copy(update=preset)
         return self
 
     def build_scene(self) -> Scene | None:

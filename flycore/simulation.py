@@ -22,6 +22,8 @@ from pydantic import BaseModel, ValidationError
 from flycore.control import FlightController
 from flycore.halteres import Halteres, stroke_fundamental_phase
 from flycore.kinematics import MODE_NAMES, ModeCommands
+from flycore.lptc import COLUMNS as LPTC_COLUMNS
+from flycore.lptc import hs_yaw_signal
 from flycore.motion_vision import Vision
 from flycore.perturbations import compile_pulses
 from flycore.plant import OUT_OMEGA, Divergence, Plant
@@ -128,10 +130,14 @@ class Simulation:
         self.vision = None
         self.visual = {"wfi": math.nan, "stripe_angle": math.nan, "forward_flow": math.nan}
         if scenario.sensors.vision:
-            self.vision = Vision(scenario.build_scene(), scenario.vision)
+            self.vision = Vision(scenario.build_scene(), scenario.vision,
+                                 scenario.eye.map, scenario.motion_vision.lptc)
             self.tasks.append(Task("vision", steps_for(1 / scenario.vision.rate, dt,
                                                        "vision.rate"), self._vision))
             self.columns += VISION_COLUMNS
+            if scenario.motion_vision.lptc:  # the HS/VS bank (flycore.lptc)
+                self.visual.update(dict.fromkeys(LPTC_COLUMNS, math.nan))
+                self.columns += LPTC_COLUMNS
         self.controller = controller
         self.estimates: dict[str, float] = {}
         self.attitudes: list[np.ndarray] = []  # last wingbeat's (sensing.rates: wingbeat)
@@ -147,6 +153,11 @@ class Simulation:
                 raise ScenarioError("is true but sensors.vision is false (the tunnel "
                                     "controller steers on the eye's wfi)",
                                     "controller.tunnel.enabled")
+            if cfg is not None and cfg.sensing.wide_field == "hs" and (
+                    self.vision is None or self.vision.lptc is None):
+                raise ScenarioError("is 'hs' but the HS cells do not run (set sensors.vision "
+                                    "and motion_vision.lptc true)",
+                                    "controller.sensing.wide_field")
             if self.controller is None:
                 self.controller = FlightController(cfg, self.plant.limits,
                                                    scenario.halteres.response_tf())
@@ -243,7 +254,9 @@ class Simulation:
     def perceived(self) -> dict[str, float]:
         """The 'ideal' estimates: the true state low-passed at every physics step
         (`Plant.smoothed`), so the wingbeat ripple neither reaches the derivative terms
-        nor aliases into the control rate. With ``controller.sensing.velocity: visual``
+        nor aliases into the control rate. With ``controller.sensing.wide_field: hs`` the
+        ``wfi`` the controllers steer on is the HS cells' yaw signal
+        (flycore.lptc.hs_yaw_signal). With ``controller.sensing.velocity: visual``
         the forward velocity is the translation neuron's output over its calibrated gain
         (``forward_flow / forward_flow_gain``, m/s) instead."""
         smooth = self.plant.smoothed()
@@ -260,6 +273,8 @@ class Simulation:
             **self.visual,
         }
         sensing = self.scenario.controller.sensing if self.scenario.controller else None
+        if sensing is not None and sensing.wide_field == "hs":
+            est["wfi"] = hs_yaw_signal(self.visual)  # the HS cells instead of the neuron
         if sensing is not None and sensing.velocity == "visual":
             est["forward_velocity"] = self.visual["forward_flow"] / sensing.forward_flow_gain
         if sensing is not None and sensing.rates == "wingbeat":
