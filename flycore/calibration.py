@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from flycore.lptc import COLUMNS as LPTC_COLUMNS
+from flycore.lptc import hs_yaw_signal
 from flycore.scenario import Scenario
 from flycore.simulation import Simulation
 
@@ -17,7 +19,9 @@ from flycore.simulation import Simulation
 def _mean_visual(scenario: Scenario, position, velocity, yaw_rate: float, settle: float,
                  name: str = "wfi", window: float = 0.2) -> float:
     """Mean of the visual signal `name` over `window` s after `settle` s of prescribed
-    motion: world `velocity` (m/s) and `yaw_rate` (rad/s) from `position` (m)."""
+    motion: world `velocity` (m/s) and `yaw_rate` (rad/s) from `position` (m). `name`
+    ``hs`` is the HS cells' yaw signal (flycore.lptc.hs_yaw_signal; needs
+    motion_vision.lptc)."""
     data = scenario.model_dump(mode="json")
     data.update(duration=settle + window, controller=None,
                 sensors={"vision": True, "halteres": False},
@@ -27,27 +31,31 @@ def _mean_visual(scenario: Scenario, position, velocity, yaw_rate: float, settle
     sim = Simulation(Scenario.model_validate(data))
     sim.run()
     r = sim.recorder
-    return float(np.mean(r[name][r["t"] > settle]))
+    late = r["t"] > settle
+    if name == "hs":
+        return float(np.mean(hs_yaw_signal({c: r[c][late] for c in LPTC_COLUMNS})))
+    return float(np.mean(r[name][late]))
 
 
 def tunnel_gains(scenario: Scenario, speed: float, offset: float = 0.01,
                  yaw_rate: float = 1.0, settle: float = 0.2,
-                 window: float = 0.2) -> dict[str, float]:
+                 window: float = 0.2, signal: str = "wfi") -> dict[str, float]:
     """Eq. 37's two coefficients in the scenario's scene, at the flight `speed` (m/s).
 
     Returns ``rotation_gain`` (the WFI per rad/s of yaw is −rotation_gain: the fly turning
     in place on the mid-line) and ``position_gain`` (WFI per m of lateral offset, flying
     straight at `speed` along world x, `offset` m either side of the start position),
     each averaged over `window` s after `settle` s (make it span whole texture periods:
-    the wall's period over `speed`).
+    the wall's period over `speed`). `signal` ``hs``: the HS cells' yaw signal instead of
+    the wide-field neuron (``controller.sensing.wide_field: hs``).
     """
     x, y, z = scenario.initial.position
     v = (speed, 0.0, 0.0)
-    turning = (_mean_visual(scenario, (x, y, z), (0, 0, 0), yaw_rate, settle, window=window)
-               - _mean_visual(scenario, (x, y, z), (0, 0, 0), -yaw_rate, settle,
-                              window=window)) / 2
-    left = _mean_visual(scenario, (x, y + offset, z), v, 0.0, settle, window=window)
-    right = _mean_visual(scenario, (x, y - offset, z), v, 0.0, settle, window=window)
+    turning = (_mean_visual(scenario, (x, y, z), (0, 0, 0), yaw_rate, settle, signal, window)
+               - _mean_visual(scenario, (x, y, z), (0, 0, 0), -yaw_rate, settle, signal,
+                              window)) / 2
+    left = _mean_visual(scenario, (x, y + offset, z), v, 0.0, settle, signal, window)
+    right = _mean_visual(scenario, (x, y - offset, z), v, 0.0, settle, signal, window)
     return {"rotation_gain": -turning / yaw_rate, "position_gain": (left - right) / (2 * offset)}
 
 
