@@ -12,8 +12,11 @@ An observation is what the fly senses, the estimates its controller receives
 says so): ``roll_rate, pitch_rate, yaw_rate`` (rad/s, body frame), ``forward_velocity,
 lateral_velocity, vertical_velocity`` (m/s, heading frame), ``altitude`` (m); with
 vision also ``wfi``, ``stripe_angle`` (rad, 0 when no stripe is seen), ``stripe_seen``
-(1/0) and ``forward_flow``; with ``ommatidia=True`` then the RGB of every ommatidium
-(642 × 3, flattened). `OBSERVATIONS` names them in order.
+(1/0) and ``forward_flow``; with ``motion_vision.lptc`` the HS/VS bank's 26 cells
+(`flycore.lptc.COLUMNS`: ``lptc_hsn_left`` …); with ``ommatidia=True`` then the RGB of
+every ommatidium (642 × 3 — 1,398 × 3 with ``eye.map: buchner1971`` — flattened).
+`observations` names them in order. A scenario steering on the HS cells
+(``controller.sensing.wide_field: hs``) observes their yaw signal as ``wfi``.
 
 An action is the five deformation-mode commands (`flycore.kinematics.MODE_NAMES`,
 rad, rad, rad, Hz, rad), held for one control period (1 ms at the presets' 1 kHz
@@ -35,6 +38,7 @@ from gymnasium import spaces
 from flycore import scenario as scn
 from flycore.control import FlightController
 from flycore.kinematics import MODE_NAMES, ModeCommands
+from flycore.lptc import COLUMNS as LPTC_COLUMNS
 from flycore.plant import Divergence
 from flycore.simulation import ESTIMATE_NAMES, Simulation
 
@@ -83,13 +87,16 @@ class FlyEnv(gymnasium.Env):
         self.observations = list(ESTIMATE_NAMES)
         if base.sensors.vision:
             self.observations += VISION_OBSERVATIONS
+            if base.motion_vision.lptc:
+                self.observations += LPTC_COLUMNS
         size = len(self.observations)
         if ommatidia:
             from flycore.eye import CompoundEye
+            from flycore.eye_map import lattice_for
 
-            p = base.vision
-            size += 3 * CompoundEye(p.face_size, p.delta_phi, p.acceptance_k,
-                                    p.cutoff).n_ommatidia
+            p = base.vision  # the count does not depend on the cubemap: 2² faces suffice
+            size += 3 * CompoundEye(2, p.delta_phi, p.acceptance_k, p.cutoff,
+                                    lattice=lattice_for(base.eye.map)).n_ommatidia
         self.observation_space = spaces.Box(-np.inf, np.inf, (size,), np.float64)
         limits = base.kinematics.limits.radians()
         self.action_space = spaces.Box(np.array([limits[m][0] for m in MODE_NAMES]),

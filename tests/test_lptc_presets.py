@@ -45,3 +45,19 @@ def test_tunnel_lptc_centres_within_5_mm_after_2_s() -> None:
     assert np.abs(y).max() < WALL_CLEARANCE
     ok = np.isfinite(r["estimate_lateral_position"]) & (t > 0.1)
     assert np.corrcoef(r["estimate_lateral_position"][ok], y[ok])[0, 1] > 0.8  # p̂ from HS
+
+
+def test_gym_observes_the_bank_on_the_measured_eye() -> None:
+    import flycore.gym
+
+    env = flycore.gym.TunnelEnv(duration=0.02, ommatidia=True, scenario="tunnel_lptc")
+    obs, _ = env.reset(seed=0)
+    names = env.observations
+    assert names[-len(COLUMNS):] == COLUMNS
+    assert obs.shape == (len(names) + 1398 * 3,)
+    for _ in range(10):
+        obs, *_ = env.step(np.zeros(5))
+    cells = obs[names.index(COLUMNS[0]):len(names)]
+    assert np.all(np.isfinite(cells)) and np.any(cells != 0)
+    rgb = obs[len(names):].reshape(1398, 3)
+    assert np.all((rgb >= 0) & (rgb <= 1)) and rgb.std() > 0.05
