@@ -11,6 +11,7 @@ def run_benchmarks(repeats: int = 5, convergence: bool = False, server: bool = T
 
     server : also the server's benchmark (it starts a `flycore serve` on a free port)."""
     from .closed_loop import bench_closed_loop
+    from .eye_maps import bench_eye_maps
     from .halteres import bench_halteres
     from .plant import bench_plant
     from .plant import convergence as convergence_study
@@ -21,6 +22,7 @@ def run_benchmarks(repeats: int = 5, convergence: bool = False, server: bool = T
         results["convergence"] = convergence_study()
     results["halteres"] = bench_halteres(repeats=repeats)
     results["vision"] = bench_vision(repeats=repeats)
+    results["eye_maps"] = bench_eye_maps(repeats=repeats)
     results["closed_loop"] = bench_closed_loop(repeats=repeats)
     if server:
         from .server import bench_server

@@ -194,8 +194,60 @@ def saccade(quick: bool) -> Row:
                f"hover preset, yaw-rate set-point a half-sine; within 150 ms the fly {bank}")
 
 
+def vs_tuning(quick: bool) -> Row:
+    # Krapp & Hengstenberg (1996, Nature 384:463): each VS cell's local preferred directions
+    # form the flow field of a self-rotation about a horizontal axis, so its response to
+    # rotations about horizontal axes is a cosine of the angle from that axis. Measured on
+    # the 2008 model's visual system (Buchner's eye, fsee2008 detectors, flycore.lptc):
+    # rotations at 0.5 rad/s about 12 horizontal axes in a random-textured room, a cosine
+    # fitted per cell, its peak compared with the cell's design axis.
+    from flycore.lptc import HS_CELLS, VS_CELLS, column
+    from flycore.motion_vision import DETECTOR_PRESETS, Vision, VisionParams
+    from flycore.rotations import exp_so3
+    from flycore.scene import BoxPrimitive, RandomTexture, Scene
+
+    room = Scene(primitives=[BoxPrimitive(half_sizes=(1.0, 1.0, 1.0), inside=True,
+                                          texture=RandomTexture(cell_size=0.2, seed=3,
+                                                                grey_levels=True))])
+    vision = Vision(room, VisionParams(face_size=32, **DETECTOR_PRESETS["fsee2008"]),
+                    eye_map="buchner1971", lptc=True)
+    vs = [column(c, side) for c in VS_CELLS for side in ("left", "right")]
+    hs = [column(c, side) for c in HS_CELLS for side in ("left", "right")]
+
+    def mean_response(axis) -> np.ndarray:
+        vision.reset()
+        rows = []
+        for n in range(round(0.6 * vision.params.rate)):
+            t = n / vision.params.rate
+            out = vision.step(np.zeros(3), exp_so3(np.asarray(axis) * 0.5 * t))
+            if t >= 0.2:
+                rows.append([out[c] for c in vs + hs])
+        return np.mean(rows, axis=0)
+
+    angles = np.radians(np.arange(0.0, 360.0, 30.0))
+    responses = np.array([mean_response((math.cos(a), math.sin(a), 0.0))
+                          for a in angles])[:, :len(vs)]
+    # HS cells: answer yaw, not pitch (± each, halved differences).
+    yaw = (mean_response((0, 0, 1.0)) - mean_response((0, 0, -1.0)))[len(vs):]
+    pitch = (mean_response((0, 1.0, 0)) - mean_response((0, -1.0, 0)))[len(vs):]
+    hs_ratio = float(np.max(np.abs(pitch / yaw)))
+    coef, *_ = np.linalg.lstsq(np.stack([np.cos(angles), np.sin(angles)], 1),
+                               np.asarray(responses), rcond=None)
+    design = {c.column: c.axis for c in vision.lptc.cells}
+    worst = max(abs(np.angle(np.exp(1j * (math.atan2(coef[1, j], coef[0, j])
+                                          - math.atan2(design[c][1], design[c][0])))))
+                for j, c in enumerate(vs))
+    return Row("HS/VS tuning: cos of the worst VS angle, fitted vs design preferred axis",
+               math.cos(worst), 1.0, 1.0 - math.cos(math.radians(10.0)),
+               "cosine tuning about horizontal axes: Krapp & Hengstenberg 1996",
+               f"Buchner eye, fsee2008, 12 rotations at 0.5 rad/s in a textured room; "
+               f"worst {math.degrees(worst):.1f}° (bound 10°); HS cells' pitch response "
+               f"≤ {hs_ratio:.2f} of their yaw response")
+
+
 COMPARISONS: tuple[Callable[[bool], Row], ...] = (
-    tip_speed, reynolds, lift_over_weight, pitch_correction, roll_correction, saccade)
+    tip_speed, reynolds, lift_over_weight, pitch_correction, roll_correction, saccade,
+    vs_tuning)
 
 
 def run_validation(quick: bool = False, progress: Callable[[], None] | None = None
