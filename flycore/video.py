@@ -13,7 +13,8 @@ with a cursor at the frame's time.
   the mode commands, not the wings' joint angles: the wings are posed from those by the
   scenario's kinematics (`flycore.kinematics`), the law the plant's wings follow.
 - The eye's map is recomputed at each frame's pose: the cubemap at the eye, sampled by
-  the 642 ommatidia (`flycore.eye.CompoundEye`).
+  the scenario's ommatidia (`flycore.eye.CompoundEye`: the paper's 642, or the 1,398 of
+  `eye.map: buchner1971`).
 - Columns are interpolated linearly to each frame's time, so slow motion shows the
   wingbeat smoothly between recorded rows.
 
@@ -197,6 +198,7 @@ class VideoRenderer:
     def __init__(self, scenario: Scenario, columns: dict[str, np.ndarray], width: int = 640,
                  height: int = 360):
         from flycore.eye import CompoundEye
+        from flycore.eye_map import lattice_for
         from flycore.plant import FlyModel
         from flycore.render import CubemapRenderer
         from flycore.scene import compile_scene
@@ -232,7 +234,8 @@ class VideoRenderer:
         self.camera = PinholeCamera(width, height)
         vp = scenario.vision
         self.cubemap = CubemapRenderer(self.compiled, vp.face_size)
-        self.eye = CompoundEye(vp.face_size, vp.delta_phi, vp.acceptance_k, vp.cutoff)
+        self.eye = CompoundEye(vp.face_size, vp.delta_phi, vp.acceptance_k, vp.cutoff,
+                               lattice=lattice_for(scenario.eye.map))  # either eye map
         self._pixels = np.empty((3, self.cubemap.n_pixels), dtype=np.float32)
         self._rgb = np.empty((self.eye.n_ommatidia, 3), dtype=np.float32)
         self.map_height = self.panel // 2

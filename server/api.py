@@ -28,6 +28,7 @@ import flycore
 from flycore import provenance
 from flycore import scenario as scn
 from flycore.kinematics import MODE_NAMES
+from flycore.lptc import COLUMNS as LPTC_COLUMNS
 from flycore.wind import Gust
 
 from . import board as bd
@@ -160,6 +161,7 @@ def state_document(session: Session) -> dict:
         "setpoints": {k.removeprefix("setpoint_"): v for k, v in c.items()
                       if k.startswith("setpoint_")},
         "modes": pick(MODE_NAMES),
+        "lptc": pick(LPTC_COLUMNS),
     }
 
 

@@ -18,6 +18,7 @@ from multiprocessing import shared_memory
 import numpy as np
 
 from flycore.kinematics import MODE_NAMES
+from flycore.lptc import COLUMNS as LPTC_COLUMNS
 from flycore.simulation import (
     ESTIMATE_NAMES,
     HALTERE_COLUMNS,
@@ -29,9 +30,11 @@ from flycore.simulation import (
 # Every signal a snapshot carries, by recorder column name (NaN where the loaded scenario
 # lacks the block): the state, sensors, controller estimates, set-points and modes.
 SIGNALS = (STATE_COLUMNS + HALTERE_COLUMNS + VISION_COLUMNS
-           + [f"estimate_{n}" for n in ESTIMATE_NAMES] + SETPOINT_COLUMNS + list(MODE_NAMES))
+           + [f"estimate_{n}" for n in ESTIMATE_NAMES] + SETPOINT_COLUMNS + list(MODE_NAMES)
+           + LPTC_COLUMNS)
 MAX_WINGS = 8  # the scenario schema's limit (MorphologyConfig.wings)
-N_OMMATIDIA = 642  # the paper's eye (flycore.eye: icosphere of 3 subdivisions)
+N_OMMATIDIA = 642  # the paper's eye (flycore.eye: icosphere of 3 subdivisions); the
+# measured eye (eye.map: buchner1971) is not published (eye_valid 0)
 
 STATUS = ("paused", "running", "diverged", "loading")
 

@@ -122,6 +122,8 @@ class State(BaseModel):
     estimates: dict[str, float | None]
     setpoints: dict[str, float | None]
     modes: dict[str, float | None]
+    lptc: dict[str, float | None] = Field(
+        description="HS/VS cells (lptc_hsn_left …; null without motion_vision.lptc)")
 
 
 class RunStatus(BaseModel):

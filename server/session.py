@@ -388,8 +388,10 @@ class SessionLoop:
         }
         if not np.all(np.isfinite(q)):
             out["eye_valid"] = 0.0
-        elif sim.vision is not None:
+        elif sim.vision is not None and sim.vision.eye.n_ommatidia == bd.N_OMMATIDIA:
             out["eye"], out["eye_valid"] = sim.vision.ommatidia.ravel(), 1.0
+        elif sim.vision is not None:  # another eye map: the board holds the paper's eye
+            out["eye_valid"] = 0.0
         elif self._display_eye is not None:
             now = time.perf_counter()
             if now - self._eye_at >= DISPLAY_EYE_PERIOD:

@@ -87,6 +87,10 @@ PLOTS = (
         ("setpoint_vertical_velocity", "vertical*", "#9467bd", True)]),
     ("Altitude (mm)", [("z", "z", "#8c564b", False),
                        ("setpoint_altitude", "z*", "#8c564b", True)]),
+    ("HS cells (motion_vision.lptc)", [
+        (f"lptc_{c}_{side}", f"{c.upper()} {side[0].upper()}", colour, side == "right")
+        for c, colour in (("hsn", "#1f77b4"), ("hse", "#2ca02c"), ("hss", "#d62728"))
+        for side in ("left", "right")]),
     ("Mode commands (rad, Hz)", [
         (m, m.replace("_", " "), c, False) for m, c in zip(
             MODE_NAMES, ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd"), strict=True)]),
@@ -631,6 +635,8 @@ class Viewer:
                     col, label = WORLD_VELOCITY[col], label + " (world " + \
                         WORLD_VELOCITY[col][1] + ")"
                 if col in MODE_NAMES and not has_controller:
+                    continue
+                if col.startswith("lptc_") and not scenario.motion_vision.lptc:
                     continue
                 chosen.append((col, label, colour, dashed))
             if not chosen:
