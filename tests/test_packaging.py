@@ -26,6 +26,8 @@ def test_wheel_installs_only_names_of_its_own(wheel):
         names = z.namelist()
     assert {t for t in tops if not t.endswith(".dist-info")} == {"flycore", "flycore_server"}
     assert "flycore/presets/hover.yaml" in names
+    assert {"flycore/data/buchner1971_receptor_directions.csv",
+            "flycore/data/LICENSE-drosophila_eye_map.txt"} <= set(names)  # the measured eye
     assert {"flycore_server/web/index.html", "flycore_server/web/app.js"} <= set(names)
 
 
