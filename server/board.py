@@ -36,7 +36,7 @@ MAX_WINGS = 8  # the scenario schema's limit (MorphologyConfig.wings)
 N_OMMATIDIA = 642  # the paper's eye (flycore.eye: icosphere of 3 subdivisions); the
 # measured eye (eye.map: buchner1971) is not published (eye_valid 0)
 
-STATUS = ("paused", "running", "diverged", "loading")
+STATUS = ("paused", "running", "diverged", "loading", "failed")
 
 LAYOUT: dict[str, int] = {
     "seq": 1,
