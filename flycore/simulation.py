@@ -134,10 +134,11 @@ class Simulation:
                                  scenario.eye.map, scenario.motion_vision.lptc)
             self.tasks.append(Task("vision", steps_for(1 / scenario.vision.rate, dt,
                                                        "vision.rate"), self._vision))
-            self.columns += VISION_COLUMNS
+            self.visual_columns = list(VISION_COLUMNS)  # recorded, in this order
             if scenario.motion_vision.lptc:  # the HS/VS bank (flycore.lptc)
                 self.visual.update(dict.fromkeys(LPTC_COLUMNS, math.nan))
-                self.columns += LPTC_COLUMNS
+                self.visual_columns += LPTC_COLUMNS
+            self.columns += self.visual_columns
         self.controller = controller
         self.estimates: dict[str, float] = {}
         self.attitudes: list[np.ndarray] = []  # last wingbeat's (sensing.rates: wingbeat)
@@ -389,7 +390,7 @@ class Simulation:
         if self.halteres is not None:
             row += self.halteres.estimate.tolist()
         if self.vision is not None:
-            row += [self.visual[name] for name in VISION_COLUMNS]
+            row += [self.visual[name] for name in self.visual_columns]
         if self.controller is not None:
             est = self.estimates
             row += [est.get(name, math.nan) for name in ESTIMATE_NAMES]
