@@ -33,8 +33,10 @@ SIGNALS = (STATE_COLUMNS + HALTERE_COLUMNS + VISION_COLUMNS
            + [f"estimate_{n}" for n in ESTIMATE_NAMES] + SETPOINT_COLUMNS + list(MODE_NAMES)
            + LPTC_COLUMNS)
 MAX_WINGS = 8  # the scenario schema's limit (MorphologyConfig.wings)
-N_OMMATIDIA = 642  # the paper's eye (flycore.eye: icosphere of 3 subdivisions); the
-# measured eye (eye.map: buchner1971) is not published (eye_valid 0)
+# Each eye map by its number of ommatidia, which `eye_n` carries: the paper's icosphere of
+# 3 subdivisions (flycore.eye) and Buchner's (1971) measured 2 × 699 (flycore.eye_map).
+EYE_MAPS_BY_SIZE = {642: "paper2006", 1398: "buchner1971"}
+MAX_OMMATIDIA = max(EYE_MAPS_BY_SIZE)
 
 STATUS = ("paused", "running", "diverged", "loading", "failed")
 
@@ -56,7 +58,8 @@ LAYOUT: dict[str, int] = {
     "wind": 3,                      # m/s, world, air velocity at the fly
     "external_torque": 3,           # N·m, named body axes (roll, pitch, yaw): pulses now
     "eye_valid": 1,                 # 1 when `eye` holds the ommatidia's current view
-    "eye": 3 * N_OMMATIDIA,         # RGB per ommatidium, 0..1
+    "eye_n": 1,                     # ommatidia in `eye` (EYE_MAPS_BY_SIZE)
+    "eye": 3 * MAX_OMMATIDIA,       # RGB per ommatidium, 0..1, from the front
 }
 OFFSETS: dict[str, slice] = {}
 _at = 0
@@ -100,7 +103,9 @@ class Board:
         seq = int(v[0])
         v[0] = seq + 1  # odd: writing
         for name, value in fields.items():
-            v[OFFSETS[name]] = value
+            value = np.ravel(value)  # a shorter value fills its field from the front (eye)
+            start = OFFSETS[name].start
+            v[start:start + value.size] = value
         v[OFFSETS["wall"]] = time.time()
         if meta is not None:
             raw = json.dumps(meta, default=float).encode()[:META_BYTES]

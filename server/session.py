@@ -510,16 +510,16 @@ class SessionLoop:
         }
         if not np.all(np.isfinite(q)):
             out["eye_valid"] = 0.0
-        elif sim.vision is not None and sim.vision.eye.n_ommatidia == bd.N_OMMATIDIA:
+        elif sim.vision is not None:
             out["eye"], out["eye_valid"] = sim.vision.ommatidia.ravel(), 1.0
-        elif sim.vision is not None:  # another eye map: the board holds the paper's eye
-            out["eye_valid"] = 0.0
+            out["eye_n"] = sim.vision.eye.n_ommatidia
         elif self._display_eye is not None:
             now = time.perf_counter()
             if now - self._eye_at >= DISPLAY_EYE_PERIOD:
                 self._eye_at = now
                 eye = q[3:6] + r_body @ sim.plant.model.eye
-                out["eye"], out["eye_valid"] = self._display_eye.look(eye, r_body).ravel(), 1.0
+                rgb = self._display_eye.look(eye, r_body)
+                out["eye"], out["eye_n"], out["eye_valid"] = rgb.ravel(), len(rgb), 1.0
         else:
             out["eye_valid"] = 0.0
         return out

@@ -60,14 +60,16 @@ ROOT = "/root"  # the scene's root node (the follow camera moves it)
 
 
 class EyeMap:
-    """The 642 ommatidia → a Mercator image (paper Fig. 7) by one indexing per frame: the
-    nearest ommatidium of each pixel is found once, by `CompoundEye.mercator_image`
+    """An eye map's ommatidia → a Mercator image (paper Fig. 7) by one indexing per frame:
+    the nearest ommatidium of each pixel is found once, by `CompoundEye.mercator_image`
     itself (fed each ommatidium's index, base 256, as its colour)."""
 
-    def __init__(self, width: int = 360, height: int = 180):
+    def __init__(self, eye_map: str = "paper2006", width: int = 360, height: int = 180):
         from flycore.eye import CompoundEye
+        from flycore.eye_map import lattice_for
 
-        eye = CompoundEye(face_size=2)  # the axes do not depend on the cubemap
+        # the axes do not depend on the cubemap
+        eye = CompoundEye(face_size=2, lattice=lattice_for(eye_map))
         n = eye.n_ommatidia
         code = np.stack([np.arange(n) // 256, np.arange(n) % 256, np.zeros(n)], 1)
         img = eye.mercator_image(code, width, height, vmin=0.0, vmax=255.0)
@@ -170,7 +172,7 @@ class Viewer:
         cam.position, cam.look_at = (9.0, -9.0, 5.0), (0.0, 0.0, 0.0)
         cam.near, cam.far = s3.NEAR, s3.FAR
         self.server.scene.configure_default_lights(True, cast_shadow=False)
-        self.eye_map = EyeMap()
+        self.eye_maps: dict[int, EyeMap] = {}  # by number of ommatidia, built when first seen
         self._key = None  # what the drawn fly and world were built from
         self._seen = None  # (epoch, revision) last synced
         self._epoch = None
@@ -582,7 +584,8 @@ class Viewer:
         self._draw(frame, exact)
         self._remember(frame, sig)
         if self._due("eye", EYE_HZ) and bd.field(values, "eye_valid")[0] == 1.0:
-            rgb = bd.field(values, "eye").reshape(-1, 3)
+            n = int(bd.field(values, "eye_n")[0])
+            rgb = bd.field(values, "eye")[:3 * n].reshape(-1, 3)
             self._show_eye(rgb, sig)
         if self._due("plot", PLOT_HZ):
             self._update_plots(self._window())
@@ -732,7 +735,10 @@ class Viewer:
         self.frames += 1
 
     def _show_eye(self, rgb: np.ndarray, sig: dict) -> None:
-        self.eye_image.image = self.eye_map.image(rgb)
+        n = len(rgb)
+        if n not in self.eye_maps:
+            self.eye_maps[n] = EyeMap(bd.EYE_MAPS_BY_SIZE[n])
+        self.eye_image.image = self.eye_maps[n].image(rgb)
         parts = ["Left field on the left, ahead in the centre; elevation ±80° (Mercator)."]
         if math.isfinite(sig.get("wfi", math.nan)):
             parts.append(f"wide-field neuron **{sig['wfi']:.3g}**")

@@ -16,6 +16,7 @@ from flycore.scene import CheckerTexture, compile_scene, tunnel
 
 pytest.importorskip("viser")  # a dependency: present wherever the server is installed
 
+from flycore.eye_map import lattice_for  # noqa: E402
 from flycore_server import scene3d as s3  # noqa: E402
 from flycore_server.gain_panel import gain_specs, slider_range  # noqa: E402
 from flycore_server.viewer import EyeMap  # noqa: E402
@@ -125,10 +126,20 @@ def test_stroke_envelope_spans_the_strokes_amplitude():
     assert faces.max() < len(verts[0])
 
 
-def test_mercator_lookup_is_the_eyes_own_projection():
-    eye = CompoundEye(face_size=2)
+@pytest.mark.parametrize("eye_map", ["paper2006", "buchner1971"])
+def test_mercator_lookup_is_the_eyes_own_projection(eye_map):
+    eye = CompoundEye(face_size=2, lattice=lattice_for(eye_map))
     rgb = np.random.default_rng(0).uniform(size=(eye.n_ommatidia, 3))
-    assert np.array_equal(EyeMap().image(rgb), eye.mercator_image(rgb))
+    assert np.array_equal(EyeMap(eye_map).image(rgb), eye.mercator_image(rgb))
+
+
+def test_the_measured_eyes_panel_shows_the_left_eye_on_the_left():
+    """Buchner's map lists the left eye's 699 ommatidia first (flycore/data): painted red,
+    the right eye's blue, the panel is red at azimuth +90° (left) and blue at −90°."""
+    rgb = np.zeros((1398, 3))
+    rgb[:699, 0] = rgb[699:, 2] = 1.0
+    img = EyeMap("buchner1971").image(rgb)  # 360 × 180: azimuth +180° … −180°, 1° a column
+    assert tuple(img[90, 90]) == (255, 0, 0) and tuple(img[90, 270]) == (0, 0, 255)
 
 
 def test_sliders_come_from_the_schema_with_its_bounds_or_a_span_around_the_value():
