@@ -34,8 +34,13 @@ def test_every_request_is_served_under_load_and_a_stalled_stream_holds_nothing(s
           f"{r['rtf_unloaded']:.2f} unloaded, "
           f"{r['rtf_loaded']:.2f} loaded ({r['rtf_ratio']:.0%})")
     assert not r["failures"], r["failures"][:5]
-    assert r["requests"] > 0.8 * POLLERS * POLL_HZ * (r["seconds"] - 1.0)
-    assert all(e >= 0.8 * 20 * (r["seconds"] - 1.0) for e in r["sse_events"])
+    # Every poller and subscriber kept being answered. Their rates (20 Hz asked) are a
+    # speed on a shared machine — the pollers are threads of this one process, so on a
+    # busy machine the client itself falls behind (571 of 800 requests seen at load 6)
+    # — printed here and measured by benchmarks/load.py; these floors, a quarter of the
+    # asked rate, fail a stream or a route that stalls or stops.
+    assert r["requests"] > 0.25 * POLLERS * POLL_HZ * (r["seconds"] - 1.0)
+    assert all(e >= 0.25 * 20 * (r["seconds"] - 1.0) for e in r["sse_events"])
     # Each viewer connection was served the stream. The pose rate itself (POSE_HZ = 40
     # in server/viewer.py) is a speed on a shared machine, printed here and measured by
     # benchmarks/load.py, not asserted: this is a floor — a stream that stalls or stops
