@@ -240,7 +240,8 @@ def cmd_serve(args) -> int:
 
     return serve(args.scenario, host=args.host, port=args.port, viewer_port=args.viewer_port,
                  viewer=not args.no_viewer, data_dir=args.data_dir,
-                 run_workers=args.run_workers, window=args.window, overrides=args.set or [])
+                 run_workers=args.run_workers, window=args.window, overrides=args.set or [],
+                 allowed_hosts=args.allowed_host or [], min_free_mb=args.min_free)
 
 
 def cmd_sweep(args) -> int:
@@ -509,6 +510,12 @@ def main(argv: list[str] | None = None) -> int:
                    help="headless runs at once, each in a worker process")
     p.add_argument("--window", type=float, default=180.0,
                    help="seconds of live recording kept (a ring buffer)")
+    p.add_argument("--allowed-host", action="append", metavar="NAME[:PORT]",
+                   help="a Host name the server answers to besides its loopback names, "
+                        "e.g. a reverse proxy's (repeatable; SECURITY.md)")
+    p.add_argument("--min-free", type=float, metavar="MB",
+                   help="MiB the data directory's disk keeps free; past it writes are "
+                        "refused with 507 (default 256)")
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("sweep", help="run a parameter sweep on Dask (docs/sweeps.md)")

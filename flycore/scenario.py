@@ -68,7 +68,7 @@ class PlanformConfig(_Strict):
 class WingConfig(_Strict):
     """One wing: its hinge (left-wing side; `side` mirrors it) and optional own mesh."""
 
-    name: str
+    name: str = Field(max_length=64)
     side: Literal[1, -1] = Field(description="+1 left (hinge at +y), −1 right")
     # Hinge on the dorsal thorax, in the body mesh frame (thorax centre origin): 0.36 mm
     # lateral (fmech joint2body_cg), 0.30 mm dorsal (upper third of the 0.45 mm-high
@@ -294,8 +294,9 @@ class SensorsConfig(_Strict):
 
 
 class Scenario(_Strict):
-    name: str = "custom"
-    description: str = ""
+    # Bounded: the name travels in every snapshot the live session publishes (F14).
+    name: str = Field("custom", max_length=200)
+    description: str = Field("", max_length=20_000)
     duration: float = Field(0.2, gt=0, le=3600, description="s")
     # 2.5e-5 s (200 steps per 200 Hz wingbeat): cycle-mean forces and moments within
     # 1 % of those at dt/4 (convergence study: docs/plant.md, `flycore bench --convergence`).

@@ -132,6 +132,10 @@ class Sweep(_Strict):
         dup = {c for c in columns if columns.count(c) > 1}
         if dup:
             raise ValueError(f"axes: duplicate column {sorted(dup)}")
+        taken = sorted(set(columns) & set(RESERVED))
+        if taken:  # it would overwrite that column of results.parquet
+            raise ValueError(f"axes: {taken} is a column of the results table; name the "
+                             "axis otherwise")
         for name, spec in self.metrics.items():
             if name in RESERVED or name in columns:
                 raise ValueError(f"metrics.{name}: the name is taken by a column")
@@ -140,8 +144,12 @@ class Sweep(_Strict):
         return self
 
 
-def _check_metric(name: str, spec: dict) -> None:
-    """Resolve the metric and check its parameters against its signature."""
+def _check_metric(name: str, spec: dict, library_only: bool = False) -> None:
+    """Resolve the metric and check its parameters against its signature; with
+    `library_only` a ``module:function`` kind is refused before anything is imported."""
+    if library_only and spec["kind"] not in met.LIBRARY:
+        raise SweepError(f"metrics.{name}: kind {spec['kind']!r} is not one of the metric "
+                         f"library {sorted(met.LIBRARY)}")
     try:
         func = met.resolve(spec["kind"])
     except met.MetricError as err:
@@ -161,9 +169,10 @@ def _format(err: ValidationError) -> str:
     return "invalid sweep:\n  " + "\n  ".join(lines)
 
 
-def load_sweep(source: str | Path | dict) -> Sweep:
+def load_sweep(source: str | Path | dict, library_only: bool = False) -> Sweep:
     """A validated sweep from a YAML/JSON file or a dict; raises SweepError naming the
-    bad field. A relative `base` file is relative to the sweep file."""
+    bad field. A relative `base` file is relative to the sweep file. `library_only`: the
+    metrics must come from the library (a server never imports a module a client names)."""
     if isinstance(source, dict):
         data, folder = dict(source), None
     else:
@@ -185,7 +194,7 @@ def load_sweep(source: str | Path | dict) -> Sweep:
     except ValidationError as err:
         raise SweepError(_format(err)) from None
     for name, spec in sweep.metrics.items():
-        _check_metric(name, spec)
+        _check_metric(name, spec, library_only)
     return sweep
 
 
@@ -194,17 +203,52 @@ def load_sweep(source: str | Path | dict) -> Sweep:
 _FUNCTIONS = {f: getattr(math, f) for f in ("sin", "cos", "tan", "radians", "degrees",
                                             "sqrt", "exp", "log", "hypot", "atan2")}
 _FUNCTIONS.update(abs=abs, min=min, max=max)
+# The evaluator's bounds: an expression is short, and every number stays within a
+# float's range, so no expression can take the CPU or memory of a big-integer power or a
+# repeated string ("7**10**8", "'x'*10**10").
+MAX_EXPRESSION = 1000  # characters
+MAX_BITS = 1024  # an integer result's size (a float's range is 2**1024)
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _mult(a: Any, b: Any) -> Any:
+    if not (_number(a) and _number(b)):
+        raise TypeError("* multiplies numbers only")
+    return a * b
+
+
+def _pow(a: Any, b: Any) -> Any:
+    if not (_number(a) and _number(b)):
+        raise TypeError("** takes numbers only")
+    if a not in (0, 1, -1) and abs(b) * math.log2(abs(a)) > MAX_BITS:
+        raise OverflowError(f"{a!r} ** {b!r} is beyond a float's range")
+    return a ** b
+
+
 _OPERATORS = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
-              ast.Mult: lambda a, b: a * b, ast.Div: lambda a, b: a / b,
-              ast.Pow: lambda a, b: a ** b, ast.USub: lambda a: -a, ast.UAdd: lambda a: a}
+              ast.Mult: _mult, ast.Div: lambda a, b: a / b,
+              ast.Pow: _pow, ast.USub: lambda a: -a, ast.UAdd: lambda a: a}
 
 
 def evaluate(expression: str, names: dict[str, Any]) -> Any:
     """Evaluate an arithmetic expression over `names` (numbers, lists, dicts, + − * / **,
-    math functions, ``pi``); nothing else is allowed (no attribute access, no imports)."""
+    math functions, ``pi``); nothing else is allowed (no attribute access, no imports).
+    Bounded: at most MAX_EXPRESSION characters, numbers within a float's range, ``*`` and
+    ``**`` on numbers only; any arithmetic error is a SweepError naming the expression."""
+    if not isinstance(expression, str) or len(expression) > MAX_EXPRESSION:
+        raise SweepError(f"derived: an expression has at most {MAX_EXPRESSION} characters")
     scope = {"pi": math.pi, **names}
 
     def ev(node: ast.AST) -> Any:
+        value = _ev(node)
+        if isinstance(value, int) and value.bit_length() > MAX_BITS:
+            raise OverflowError("a number beyond a float's range")
+        return value
+
+    def _ev(node: ast.AST) -> Any:
         if isinstance(node, ast.Expression):
             return ev(node.body)
         if isinstance(node, ast.Constant) and isinstance(node.value, int | float | str):
@@ -231,6 +275,10 @@ def evaluate(expression: str, names: dict[str, Any]) -> Any:
         return ev(ast.parse(expression, mode="eval"))
     except SyntaxError as err:
         raise SweepError(f"derived: {expression!r}: {err.msg}") from None
+    except (ArithmeticError, ValueError, TypeError, RecursionError, MemoryError) as err:
+        if isinstance(err, SweepError):
+            raise
+        raise SweepError(f"derived: {expression!r}: {type(err).__name__}: {err}") from None
 
 
 # --- points ----------------------------------------------------------------------
@@ -272,6 +320,13 @@ def parameter_sets(sweep: Sweep) -> list[dict[str, Any]]:
     if not sweep.axes:
         out = []
     return out + [dict(p) for p in sweep.points]
+
+
+def count_points(sweep: Sweep) -> int:
+    """How many points `parameter_sets` makes, computed without making them."""
+    grid = math.prod(len(a.values) for a in sweep.axes if not a.random)
+    random = any(a.random for a in sweep.axes)
+    return (grid * (sweep.samples if random else 1) if sweep.axes else 0) + len(sweep.points)
 
 
 def _point_id(document: dict | None, params: dict, metrics: dict) -> str:
@@ -401,14 +456,18 @@ def local_cluster(workers: int):
     loopback only (its status page on a free port).
 
     The workers' statistical profiler is off: it serves only the dashboard, and its
-    thread would take the GIL from the simulation every 10 ms."""
+    thread would take the GIL from the simulation every 10 ms. The scheduler, workers and
+    clients speak TLS with a certificate made for this cluster (`Security.temporary`): a
+    scheduler runs any function a client sends it, and loopback is open to every account
+    of the machine, so without it any local user could run code as this process."""
     import dask
     from distributed import LocalCluster
+    from distributed.security import Security
 
     with dask.config.set({"distributed.worker.profile.enabled": False}):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                             host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                            silence_logs=40)
+                            silence_logs=40, security=Security.temporary())
 
 
 def run_sweep(sweep: Sweep | dict | str | Path, out_dir: str | Path, client=None,

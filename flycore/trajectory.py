@@ -30,11 +30,17 @@ import functools
 import gzip
 import io
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+# A table's text, decompressed, is at most this many bytes: a 10 MiB gzip may expand to
+# 10 GiB (a decompression bomb), so archives are decompressed as a stream and cut here.
+# 64 MiB of CSV is ≈ 8·10⁵ rows of a Braid track (≈ 80 bytes a row): over two hours of
+# flight at 100 frames/s.
+MAX_TEXT_BYTES = 64 * 1024 * 1024
 BLOCK = 2048  # physics steps of poses evaluated at once (the spline calls are vectorised)
 EULER_RAD = ("roll", "pitch", "yaw")
 EULER_DEG = ("roll_deg", "pitch_deg", "yaw_deg")
@@ -68,10 +74,23 @@ def _text(path: Path) -> str:
             if name is None:
                 raise TrajectoryError(f"{path}: a .braidz archive without "
                                       "kalman_estimates.csv.gz")
-            return gzip.decompress(archive.read(name)).decode("utf-8")
+            with archive.open(name) as member, gzip.GzipFile(fileobj=member) as text:
+                return _bounded(text, path)
     if path.name.endswith(".gz"):
-        return gzip.decompress(path.read_bytes()).decode("utf-8")
-    return path.read_text(encoding="utf-8")
+        with gzip.open(path) as text:
+            return _bounded(text, path)
+    with open(path, "rb") as text:
+        return _bounded(text, path)
+
+
+def _bounded(stream, path: Path, limit: int | None = None) -> str:
+    """A stream's text, read in pieces and refused past `limit` bytes (MAX_TEXT_BYTES)."""
+    limit = MAX_TEXT_BYTES if limit is None else limit
+    data = stream.read(limit + 1)
+    if len(data) > limit:
+        raise TrajectoryError(f"{path}: more than {limit} bytes of text (decompressed); "
+                              "a trajectory table may have at most that")
+    return data.decode("utf-8")
 
 
 def read_table(path: str | Path, obj_id: int | None = None) -> Samples:
@@ -89,7 +108,7 @@ def _read_cached(path: str, _mtime: int, _size: int, obj_id: int | None) -> Samp
     where = Path(path)
     try:
         text = _text(where)
-    except (OSError, UnicodeDecodeError, zipfile.BadZipFile, EOFError) as err:
+    except (OSError, UnicodeDecodeError, zipfile.BadZipFile, EOFError, zlib.error) as err:
         raise TrajectoryError(f"{where}: cannot read ({err})") from None
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:

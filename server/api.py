@@ -11,9 +11,14 @@ the state forbids, 422 a bad value, 429 a full run queue.
 from __future__ import annotations
 
 import asyncio
+import errno
 import json
 import math
+import os
+import shutil
 import tempfile
+import threading
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Literal
 
@@ -31,101 +36,64 @@ from flycore.kinematics import MODE_NAMES
 from flycore.wind import Gust
 
 from . import board as bd
+from . import intake
 from . import schemas as sc
-from .access import Access
+from .access import Access, HostPolicy
 from .runs import FINISHED, RunManager
-from .session import CommandError, Session, scenario_error
+from .session import CommandError, Session
 from .sweeps import SweepManager
 from .viewer_proxy import mount_viewer_proxy
 
-PATH_FIELDS = ("kinematics.table", "body_motion.table", "morphology.body_mesh")
 # Every status an endpoint can answer besides its success: 400 a body that is not JSON,
 # 401/403 access (server/access.py), 404 unknown name, 409 refused by the state, 413 body
-# too large, 422 bad value, 429 full queue, 503/504 the session process gone or silent.
+# too large, 421 a Host the server does not answer to, 422 bad value, 429 full queue or
+# too many at once, 503/504 the session process gone or silent, 507 the disk full or the
+# data directory's quota reached.
 ERRORS = {code: {"model": sc.Error}
-          for code in (400, 401, 403, 404, 409, 413, 422, 429, 503, 504)}
+          for code in (400, 401, 403, 404, 409, 413, 421, 422, 429, 503, 504, 507)}
 
 
 def _clean(x: float) -> float | None:
     return None if not math.isfinite(x) else x
 
 
-# --- scenario documents from the network ----------------------------------------------
-
-def check_paths(scenario: scn.Scenario, files_dir: Path) -> None:
-    """A scenario from a client may name files only inside the server's files folder
-    (uploads), never elsewhere on the machine."""
-    for field, value in scenario.files().items():  # body_motion.table too (trajectories)
-        _check_path(field, value, files_dir)
-
-
-def _check_path(field: str, value: str, files_dir: Path) -> None:
-    root = files_dir.resolve()
-    # The tables shipped with the presets (e.g. saccade_and_glide.csv) are public data.
-    shipped = scn.presets_dir().resolve()
-    where = Path(value).resolve()
-    if not (where.is_relative_to(root) or where.is_relative_to(shipped)):
-        raise CommandError(422, f"{field}: a scenario sent to the server may only name "
-                           f"files uploaded to it ({root})", field)
-
-
-def check_tables(document: dict, overrides: dict, files_dir: Path) -> None:
-    """`check_paths` for the tables, before validation: validating a scenario reads its
-    tables (a bad file is an error of the scenario), so a path from the network is
-    checked first."""
-    raw = json.loads(json.dumps(document))
-    for key, value in overrides.items():
-        try:
-            scn.set_path(raw, key, value)
-        except scn.ScenarioError:
-            pass  # validation names it
-    for field in ("kinematics.table", "body_motion.table"):
-        section, key = field.split(".")
-        part = raw.get(section)
-        value = part.get(key) if isinstance(part, dict) else None
-        if isinstance(value, str):
-            _check_path(field, value, files_dir)
-
-
-def check_cost(scenario: scn.Scenario) -> None:
-    """A headless run from a client may not ask for more work or memory than a server
-    can give: its physics steps and recorded rows are bounded."""
-    steps = scenario.duration / scenario.dt
-    rows = scenario.duration / scenario.record.interval
-    if steps > sc.MAX_STEPS:
-        raise CommandError(422, f"duration: {scenario.duration} s at dt = {scenario.dt} s is "
-                           f"{steps:.3g} physics steps; a run may take at most "
-                           f"{sc.MAX_STEPS:.3g}", "duration")
-    if rows > sc.MAX_ROWS:
-        raise CommandError(422, f"record.interval: {scenario.duration} s every "
-                           f"{scenario.record.interval} s is {rows:.3g} rows; a run may "
-                           f"record at most {sc.MAX_ROWS:.3g}", "record.interval")
-
+# --- scenario documents from the network (server/intake.py) -----------------------------
 
 def build_document(req: sc.ScenarioRequest, files_dir: Path,
-                   duration: float | None = None) -> dict:
+                   duration: float | None = None, run: bool = False) -> dict:
     """The validated scenario document a request describes (preset or document, with its
-    overrides), as plain JSON data."""
-    fields = dict(req.overrides)
-    if duration is not None:
-        fields["duration"] = duration
-    # A preset's own tables are the shipped ones; a document's and every override's are
-    # checked before validation reads them.
-    check_tables(req.scenario if req.preset is None else {}, fields, files_dir)
+    overrides), as plain JSON data: `intake.admit` (paths checked before validation reads
+    them; `run`: its cost bounded as a headless run's)."""
+    return intake.admit(intake.FilePolicy(files_dir), req.preset, req.scenario,
+                        req.overrides, run=run or duration is not None, duration=duration)
+
+
+check_cost = intake.check_cost
+
+
+# --- disk, temporary files and heavy work ---------------------------------------------
+
+def free_space(data_dir: Path, min_free: int, needed: int = 0) -> None:
+    """507 unless the data directory's disk keeps `min_free` bytes after `needed` (F13)."""
     try:
-        if req.preset is not None:
-            if req.preset not in scn.preset_paths():
-                raise CommandError(404, f"no preset named {req.preset!r}", "preset")
-            scenario = scn.load(req.preset, [], **fields)
-        else:
-            full = scn.validate(req.scenario).model_dump(mode="json")
-            for key, value in fields.items():
-                scn.set_path(full, key, value)
-            scenario = scn.validate(full)
-    except scn.ScenarioError as err:
-        raise scenario_error(err) from None
-    check_paths(scenario, files_dir)
-    return scenario.model_dump(mode="json")
+        free = shutil.disk_usage(data_dir).free
+    except OSError:
+        return
+    if free - needed < min_free:
+        raise CommandError(507, f"the server's disk has {free // 2**20} MiB free; it keeps "
+                           f"at least {min_free // 2**20} MiB (delete runs, uploads or "
+                           "sweeps)")
+
+
+def folder_bytes(folder: Path) -> int:
+    total = 0
+    for root, _, names in os.walk(folder):
+        for n in names:
+            try:
+                total += os.lstat(os.path.join(root, n)).st_size
+            except OSError:
+                pass
+    return total
 
 
 # --- the state as JSON -----------------------------------------------------------------
@@ -167,20 +135,58 @@ def state_document(session: Session) -> dict:
 
 def create_app(session: Session, runs: RunManager, data_dir: Path,
                web_dir: Path | None = None, token: str | None = None,
-               sweeps: SweepManager | None = None) -> FastAPI:
+               sweeps: SweepManager | None = None, hosts: HostPolicy | None = None,
+               min_free: int = sc.MIN_FREE) -> FastAPI:
     """The API over one live session and a run manager; `token`, when given, is needed
-    by every request (server/access.py)."""
+    by every request, and `hosts` are the Host names it answers to (server/access.py);
+    `min_free` bytes of the data directory's disk are kept free (507 past that)."""
     app = FastAPI(title="flycore", version=flycore.__version__,
                   description="An integrative model of insect flight control — live "
                   "session, gains, gusts, perturbations and headless runs.")
     files_dir = data_dir / "files"
     tmp_dir = data_dir / "tmp"
+    shutil.rmtree(tmp_dir, ignore_errors=True)  # what a killed server left (F5)
     tmp_dir.mkdir(parents=True, exist_ok=True)
+    policy = intake.FilePolicy(files_dir)
+    heavy = threading.BoundedSemaphore(sc.MAX_HEAVY)  # conversions, exports, videos (F12)
+    streams = threading.BoundedSemaphore(sc.MAX_STREAMS)  # SSE clients (F15)
+    uploading = threading.Lock()  # quota check and write of an upload, one at a time
+
+    @contextmanager
+    def temporary(suffix: str):
+        """A fresh path under DATA_DIR/tmp (its descriptor closed, F5), removed if what
+        follows fails; on success the caller owns it."""
+        fd, name = tempfile.mkstemp(suffix=suffix, dir=tmp_dir)
+        os.close(fd)
+        path = Path(name)
+        try:
+            yield path
+        except BaseException:
+            path.unlink(missing_ok=True)
+            raise
+
+    @contextmanager
+    def heavy_work(what: str):
+        if not heavy.acquire(blocking=False):
+            raise CommandError(429, f"{sc.MAX_HEAVY} conversions, exports or videos are "
+                               f"being made; retry when one is done ({what})")
+        try:
+            yield
+        finally:
+            heavy.release()
 
     @app.exception_handler(CommandError)
     async def _command_error(request: Request, err: CommandError):
         return JSONResponse(status_code=err.status,
                             content={"detail": err.message, "field": err.field})
+
+    @app.exception_handler(OSError)
+    async def _disk_error(request: Request, err: OSError):
+        if err.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS):
+            return JSONResponse(status_code=507, content={
+                "detail": f"the server cannot write its data directory: {err.strerror}",
+                "field": None})
+        raise err
 
     @app.exception_handler(RequestValidationError)
     async def _validation_error(request: Request, err: RequestValidationError):
@@ -266,15 +272,23 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
                            rate: float = Query(20.0, gt=0, le=100, description="Hz"),
                            duration: float | None = Query(None, gt=0, le=86400,
                                                           description="s, then close")):
-        """The state as server-sent events (``data: {json}``) at `rate` per second."""
+        """The state as server-sent events (``data: {json}``) at `rate` per second; at
+        most MAX_STREAMS clients at once (429 past that)."""
+        if not streams.acquire(blocking=False):
+            raise CommandError(429, f"{sc.MAX_STREAMS} clients already follow the state "
+                               "stream; poll GET /state, or retry later")
+
         async def events():
-            loop = asyncio.get_running_loop()
-            end = None if duration is None else loop.time() + duration
-            while end is None or loop.time() < end:
-                if await request.is_disconnected():
-                    break
-                yield f"data: {json.dumps(state_document(session))}\n\n"
-                await asyncio.sleep(1.0 / rate)
+            try:
+                loop = asyncio.get_running_loop()
+                end = None if duration is None else loop.time() + duration
+                while end is None or loop.time() < end:
+                    if await request.is_disconnected():
+                        break
+                    yield f"data: {json.dumps(state_document(session))}\n\n"
+                    await asyncio.sleep(1.0 / rate)
+            finally:
+                streams.release()
         return StreamingResponse(events(), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-cache"})
 
@@ -287,6 +301,7 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     def patch_gains(patch: dict[str, Any]) -> dict[str, Any]:
         """A JSON merge patch over the controller section, validated whole and applied
         at once (e.g. ``{"forward_velocity": {"setpoint": 0.3}}``)."""
+        intake.check_depth(patch)
         return session.command("patch_gains", patch=patch)
 
     @sim.get("/gusts", response_model=list[sc.GustEntry])
@@ -328,11 +343,19 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     def recording(format: Literal["csv", "parquet"] = "csv",
                   since: float | None = Query(None, ge=0, description="s")):
         """The live session's recorded time series (the columns of `flycore run`)."""
-        path = Path(tempfile.mkstemp(suffix=f".{format}", dir=tmp_dir)[1])
-        session.command("recording", path=str(path), since=since)
-        # A Parquet file carries its provenance; a CSV's sidecar is /recording/provenance.
-        provenance.sidecar(path).unlink(missing_ok=True)
-        return _file(path, format, "recording", delete=True)
+        free_space(data_dir, min_free)
+        with heavy_work("recording"), temporary(".parquet") as path:
+            # The session writes Parquet (fast, beside its loop); the CSV is made here, so
+            # a large one never stops the live simulation (F12).
+            session.command("recording", path=str(path), since=since)
+            if format == "parquet":
+                return _file(path, format, "recording", delete=True)
+            try:
+                with temporary(".csv") as out:
+                    parquet_to_csv(path, out)
+            finally:
+                path.unlink(missing_ok=True)
+            return _file(out, format, "recording", delete=True)
 
     @sim.get("/recording/provenance")
     def recording_provenance(since: float | None = Query(None, ge=0, description="s")
@@ -346,24 +369,26 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     def recording_export(speed: float = Query(0.05, ge=1e-3, le=10, description="×"),
                          fps: float = Query(40.0, ge=1, le=120)):
         """The live recording as a `.viser` 3-D recording (see `/runs/{id}/export.viser`)."""
-        path = Path(tempfile.mkstemp(suffix=".parquet", dir=tmp_dir)[1])
-        try:
-            session.command("recording", path=str(path))
-            return _viser_file(session.command("scenario"), path, "recording", speed, fps)
-        finally:
-            path.unlink(missing_ok=True)
+        free_space(data_dir, min_free)
+        with heavy_work("export"), temporary(".parquet") as path:
+            try:
+                session.command("recording", path=str(path))
+                return _viser_file(session.command("scenario"), path, "recording", speed,
+                                   fps)
+            finally:
+                path.unlink(missing_ok=True)
 
     def _viser_file(document: dict, recording: Path, stem: str, speed: float, fps: float):
         from .export import export_viser
         from .replay import read_recording
 
-        out = Path(tempfile.mkstemp(suffix=".viser", dir=tmp_dir)[1])
-        try:
-            export_viser(scn.validate(document), read_recording(recording), out, speed, fps)
-        except ValueError as err:  # too many frames, or an empty recording
-            out.unlink(missing_ok=True)
-            raise CommandError(422, str(err), "speed" if "frames" in str(err) else None) \
-                from None
+        with temporary(".viser") as out:
+            try:
+                export_viser(intake.validate(document), read_recording(recording), out,
+                             speed, fps)
+            except ValueError as err:  # too many frames, or an empty recording
+                raise CommandError(422, str(err), "speed" if "frames" in str(err) else None) \
+                    from None
         return FileResponse(out, media_type="application/octet-stream",
                             filename=f"{stem}.viser", background=BackgroundTask(out.unlink))
 
@@ -371,8 +396,13 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     @headless.post("/runs", response_model=sc.RunStatus, status_code=202)
     def submit_run(req: sc.RunRequest):
         """Queue a headless run (a worker process, never the live session)."""
-        document = build_document(req, files_dir, req.duration)
-        check_cost(scn.validate(document))
+        document = build_document(req, files_dir, req.duration, run=True)
+        free_space(data_dir, min_free)
+        kept = sum(1 for p in runs.root.iterdir() if p.is_dir())
+        if kept >= sc.MAX_RUNS_KEPT:
+            raise CommandError(507, f"{kept} runs are kept (the limit is "
+                               f"{sc.MAX_RUNS_KEPT}); delete finished ones "
+                               "(DELETE /runs/{id})")
         try:
             return runs.submit(document, req.label)
         except OverflowError as err:
@@ -406,8 +436,9 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
             raise CommandError(409, f"run {run_id} has no recording yet") from None
         if format == "parquet":
             return _file(path, format, run_id)
-        out = Path(tempfile.mkstemp(suffix=".csv", dir=tmp_dir)[1])
-        parquet_to_csv(path, out)
+        free_space(data_dir, min_free)
+        with heavy_work("CSV"), temporary(".csv") as out:
+            parquet_to_csv(path, out)
         return _file(out, format, run_id, delete=True)
 
     @headless.get("/runs/{run_id}/provenance")
@@ -433,7 +464,9 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
         except FileNotFoundError:
             raise CommandError(409, f"run {run_id} has no recording yet") from None
         document = json.loads((runs.root / run_id / "scenario.json").read_text())
-        return _viser_file(document, path, run_id, speed, fps)
+        free_space(data_dir, min_free)
+        with heavy_work("export"):
+            return _viser_file(document, path, run_id, speed, fps)
 
     @headless.get("/runs/{run_id}/video.mp4", responses={200: {"content": {"video/mp4": {}}}})
     def run_video(run_id: str,
@@ -445,8 +478,11 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
         if status["status"] not in FINISHED:
             raise CommandError(409, f"run {run_id} is {status['status']}; a video is made "
                                "of a finished run")
+        free_space(data_dir, min_free)
         try:
-            path = runs.video(run_id, speed, fps)
+            with heavy_work("video"):
+                path = runs.video(run_id, speed, fps)
+                _keep_videos(path)
         except FileNotFoundError:
             raise CommandError(409, f"run {run_id} has no recording") from None
         except ValueError as err:  # too many frames
@@ -455,16 +491,34 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
             raise CommandError(500, f"the video failed: {err}") from None
         return FileResponse(path, media_type="video/mp4", filename=f"{run_id}.mp4")
 
-    @headless.delete("/runs/{run_id}", response_model=sc.RunStatus)
-    def cancel_run(run_id: str):
-        """Cancel a queued or running run (its status becomes `cancelled`)."""
-        _run(run_id)
-        return runs.cancel(run_id)
+    def _keep_videos(current: Path) -> None:
+        """At most MAX_VIDEOS cached videos per run, the oldest dropped (F12, F13)."""
+        others = sorted((p for p in current.parent.glob("video-*.mp4") if p != current),
+                        key=lambda p: p.stat().st_mtime)
+        for old in others[:max(0, len(others) - sc.MAX_VIDEOS + 1)]:
+            old.unlink(missing_ok=True)
 
-    def vet(document: dict) -> None:
-        scenario = scn.validate(document)
-        check_paths(scenario, files_dir)
+    @headless.delete("/runs/{run_id}", response_model=sc.RunStatus)
+    def cancel_run(run_id: str, remove: bool = Query(
+            False, description="also delete the run's folder (recording, videos); a "
+            "queued or running run is cancelled first")):
+        """Cancel a queued or running run (its status becomes `cancelled`); with
+        ``remove=true`` the run and its files are deleted too (it is then 404)."""
+        _run(run_id)
+        status = runs.cancel(run_id)
+        if remove:
+            try:
+                runs.delete(run_id)
+            except KeyError:
+                pass  # removed meanwhile
+        return status
+
+    def vet(document: dict) -> float:
+        """A sweep point as a run the server would accept; its cost in physics steps."""
+        scenario = intake.validate(document)
+        policy.guard(document)
         check_cost(scenario)
+        return scenario.duration / scenario.dt
 
     @headless.post("/sweeps", status_code=202)
     def submit_sweep(document: dict[str, Any]) -> dict[str, Any]:
@@ -472,7 +526,9 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
         server's Dask workers; poll GET /sweeps/{id}."""
         if sweeps is None:
             raise CommandError(409, "this server runs no sweeps")
-        return sweeps.submit(document, vet, lambda doc: check_tables(doc, {}, files_dir))
+        intake.check_depth(document)
+        free_space(data_dir, min_free)
+        return sweeps.submit(document, vet, policy.guard)
 
     @headless.get("/sweeps/{sweep_id}")
     def get_sweep(sweep_id: str) -> dict[str, Any]:
@@ -492,25 +548,61 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
         import pyarrow.csv as pacsv
         import pyarrow.parquet as pq
 
-        out = Path(tempfile.mkstemp(suffix=".csv", dir=tmp_dir)[1])
-        pacsv.write_csv(pq.read_table(path), out)
+        with heavy_work("CSV"), temporary(".csv") as out:
+            pacsv.write_csv(pq.read_table(path), out)
         return _file(out, format, f"sweep-{sweep_id}", delete=True)
+
+    @headless.delete("/sweeps/{sweep_id}", status_code=204)
+    def delete_sweep(sweep_id: str):
+        """Stop a running sweep and delete its folder (points, results)."""
+        if sweeps is None:
+            raise CommandError(404, f"no sweep with id {sweep_id!r}", "sweep_id")
+        sweeps.delete(sweep_id)
 
     @files.put("/files/{name}", status_code=201)
     async def upload(name: str, request: Request) -> dict[str, Any]:
-        """Upload a file (a kinematics table, a mesh) that scenarios may then name by the
-        returned path; at most MAX_FILE bytes, a plain file name."""
+        """Upload a file (a kinematics or trajectory table, a mesh) that scenarios may
+        then name by the returned path: at most MAX_FILE bytes, a plain file name with a
+        data file's suffix, never over an existing upload (DELETE it first)."""
         if not sc.FILE_NAME.fullmatch(name):
             raise CommandError(422, "name: letters, digits, '.', '_' and '-' only "
                                "(1–100 characters, not starting with '.')", "name")
+        if not name.lower().endswith(sc.UPLOAD_SUFFIXES):
+            raise CommandError(422, f"name: an upload is a data file "
+                               f"({', '.join(sc.UPLOAD_SUFFIXES)}); never code", "name")
         data = bytearray()
         async for chunk in request.stream():
             data += chunk
             if len(data) > sc.MAX_FILE:
                 raise CommandError(413, f"a file may have at most {sc.MAX_FILE} bytes")
-        files_dir.mkdir(parents=True, exist_ok=True)
-        path = files_dir / name
-        path.write_bytes(bytes(data))
+        return await asyncio.to_thread(_store, name, bytes(data))
+
+    def _store(name: str, data: bytes) -> dict[str, Any]:
+        with uploading:
+            files_dir.mkdir(parents=True, exist_ok=True)
+            path = files_dir / name
+            if os.path.lexists(path):
+                raise CommandError(409, f"name: {name!r} is uploaded already (a scenario "
+                                   "may name it); DELETE /files/{name} first", "name")
+            present = [p for p in files_dir.iterdir() if not p.name.startswith(".")]
+            total = sum(p.lstat().st_size for p in present)
+            if len(present) >= sc.MAX_UPLOADS or total + len(data) > sc.MAX_UPLOAD_BYTES:
+                raise CommandError(507, f"uploads are limited to {sc.MAX_UPLOADS} files and "
+                                   f"{sc.MAX_UPLOAD_BYTES // 2**20} MiB together; delete "
+                                   "some (DELETE /files/{name})")
+            free_space(data_dir, min_free, len(data))
+            # Written whole beside it, then renamed: a reader never sees half a file, and
+            # a symlink planted under that name is replaced, never followed (F23).
+            fd, tmp = tempfile.mkstemp(prefix=".upload-", dir=files_dir)
+            try:
+                with os.fdopen(fd, "wb") as f:
+                    f.write(data)
+                    f.flush()
+                    os.fsync(f.fileno())
+                os.replace(tmp, path)
+            except BaseException:
+                Path(tmp).unlink(missing_ok=True)
+                raise
         return {"name": name, "path": str(path), "bytes": len(data)}
 
     @files.get("/files")
@@ -519,7 +611,16 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
         if not files_dir.exists():
             return []
         return [{"name": p.name, "path": str(p), "bytes": p.stat().st_size}
-                for p in sorted(files_dir.iterdir()) if p.is_file()]
+                for p in sorted(files_dir.iterdir())
+                if p.is_file() and not p.is_symlink() and not p.name.startswith(".")]
+
+    @files.delete("/files/{name}", status_code=204)
+    def delete_file(name: str):
+        """Delete an upload (a scenario that names it can no longer be loaded)."""
+        path = files_dir / name
+        if not sc.FILE_NAME.fullmatch(name) or not os.path.lexists(path):
+            raise CommandError(404, f"no uploaded file {name!r}", "name")
+        path.unlink()
 
     @meta.get("/viewer")
     def viewer() -> dict[str, Any]:
@@ -535,7 +636,7 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     app.include_router(sim)
     app.include_router(headless)
     app.include_router(files)
-    app.add_middleware(Access, token=token)
+    app.add_middleware(Access, token=token, hosts=hosts)
     mount_replay_client(app)  # before the front page's catch-all /
     mount_viewer_proxy(app)
     if web_dir is not None:  # the front page at /, after the API's own paths

@@ -18,6 +18,18 @@ MAX_STEPS = 5e7
 MAX_ROWS = 2e6
 MAX_FILE = 10 * 1024 * 1024  # bytes per uploaded file
 FILE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
+# What an upload may be: tables (kinematics, trajectories, Braid archives) and meshes —
+# data, never a name Python could import (.py, .pyc, .so, .pth) (F2).
+UPLOAD_SUFFIXES = (".csv", ".txt", ".dat", ".tsv", ".gz", ".braidz", ".stl", ".obj", ".ply")
+# What the data directory may hold and do at once (SECURITY.md, F12, F13, F15): these
+# bound a server's disk by a few GB and its conversions to a couple of cores.
+MAX_UPLOADS = 200  # uploaded files
+MAX_UPLOAD_BYTES = 500 * 1024 * 1024  # uploads together
+MAX_RUNS_KEPT = 1000  # run folders (≤ 0.7 GB each at MAX_ROWS); DELETE ?remove=true frees
+MAX_VIDEOS = 4  # cached videos per run (each (speed, fps) is one file)
+MAX_HEAVY = 2  # CSV conversions, .viser exports and videos being made at once
+MAX_STREAMS = 32  # clients of GET /state/stream at once
+MIN_FREE = 256 * 1024 * 1024  # bytes the data directory's disk keeps free (else 507)
 
 
 class _Request(BaseModel):

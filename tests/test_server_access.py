@@ -28,7 +28,9 @@ def test_loopback_needs_no_token_and_any_other_address_gets_one():
     assert not is_loopback("0.0.0.0") and not is_loopback("192.0.2.1")
     assert token_for("127.0.0.1", None) is None
     assert len(token_for("0.0.0.0", None)) >= 32
-    assert token_for("0.0.0.0", "given") == "given"
+    assert token_for("0.0.0.0", "a-given-token-16") == "a-given-token-16"
+    with pytest.raises(ValueError, match="at least 16"):
+        token_for("0.0.0.0", "short")
 
 
 def test_without_the_token_every_endpoint_is_refused(parts):
@@ -52,10 +54,11 @@ def test_without_the_token_every_endpoint_is_refused(parts):
 def test_the_login_link_sets_a_cookie_for_the_browser(parts):
     session, runs, data = parts
     client = TestClient(create_app(session, runs, data, token=TOKEN))
-    r = client.get(f"/health?token={TOKEN}", follow_redirects=False)
-    assert r.status_code == 303 and r.headers["location"] == "/health"
+    r = client.get(f"/?token={TOKEN}", follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == "/"
     assert "HttpOnly" in r.headers["set-cookie"]
-    assert client.get("/health").status_code == 200  # the cookie now carries the token
+    assert TOKEN not in r.headers["set-cookie"]  # a session value, not the token
+    assert client.get("/health").status_code == 200  # the cookie now lets it in
 
 
 def test_writes_from_another_origin_are_refused(parts):
