@@ -138,14 +138,16 @@ class SweepManager:
         except Exception as err:  # reported on the sweep, never lost in a thread
             traceback.print_exc()
             state.update(status="failed", error=f"{type(err).__name__}: {err}")
-        try:
-            if out.exists():
-                _write_json(out / "status.json", state)
-        except OSError:
-            traceback.print_exc()
         with self._lock:
             self._live.pop(state["id"], None)
             self._cancel.pop(state["id"], None)
+        if state.get("deleted"):  # DELETE removed it; what run_sweep wrote since goes too
+            shutil.rmtree(out, ignore_errors=True)
+            return
+        try:
+            _write_json(out / "status.json", state)
+        except OSError:
+            traceback.print_exc()
 
     def get(self, sweep_id: str) -> dict:
         with self._lock:
@@ -174,6 +176,7 @@ class SweepManager:
         with self._lock:
             event = self._cancel.get(sweep_id)
             if event is not None:
+                self._live[sweep_id]["deleted"] = True
                 event.set()
             self._live.pop(sweep_id, None)
         shutil.rmtree(self.root / sweep_id, ignore_errors=True)

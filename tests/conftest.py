@@ -16,7 +16,8 @@ from flycore.simulation import Simulation
 # runs the rest in parallel first (the suite a code change is checked against), then
 # these one at a time, since they measure or depend on a machine that is not shared.
 SYSTEM = {"test_viewer_browser.py", "test_server_soak.py", "test_server_fuzz.py",
-          "test_server_load.py", "test_server_live.py", "test_packaging.py"}
+          "test_server_load.py", "test_server_live.py", "test_packaging.py",
+          "test_security.py"}
 
 
 def pytest_collection_modifyitems(items):

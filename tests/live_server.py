@@ -38,7 +38,8 @@ def alive(pid: int) -> bool:
 
 
 class Server:
-    def __init__(self, data: Path, *args: str, viewer: bool = False):
+    def __init__(self, data: Path, *args: str, viewer: bool = False, cwd: Path | None = None,
+                 env: dict[str, str] | None = None, headers: dict[str, str] | None = None):
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.viewer_port = free_port() if viewer else None
@@ -46,8 +47,9 @@ class Server:
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "flycore", "serve", *args, *shown, "--port",
              str(self.port), "--data-dir", str(data)],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.api = httpx.Client(base_url=self.url, timeout=120)
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=cwd,
+            env=None if env is None else {**os.environ, **env})
+        self.api = httpx.Client(base_url=self.url, timeout=120, headers=headers)
         end = time.time() + 120
         while True:
             assert self.proc.poll() is None, self.proc.stdout.read()
