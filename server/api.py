@@ -427,7 +427,8 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
         _run(run_id)
         return json.loads((runs.root / run_id / "scenario.json").read_text())
 
-    @headless.get("/runs/{run_id}/recording")
+    @headless.get("/runs/{run_id}/recording",
+                  responses={200: {"content": {"text/csv": {}, "application/octet-stream": {}}}})
     def run_recording(run_id: str, format: Literal["csv", "parquet"] = "csv"):
         _run(run_id)
         try:
@@ -537,7 +538,8 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
             raise CommandError(404, f"no sweep with id {sweep_id!r}", "sweep_id")
         return sweeps.get(sweep_id)
 
-    @headless.get("/sweeps/{sweep_id}/results")
+    @headless.get("/sweeps/{sweep_id}/results",
+                  responses={200: {"content": {"text/csv": {}, "application/octet-stream": {}}}})
     def sweep_results(sweep_id: str, format: Literal["csv", "parquet"] = "csv"):
         """One row per point: parameters, metrics, status, wall time."""
         if sweeps is None:
