@@ -1,6 +1,7 @@
-# The flycore server: REST API on 8000, the 3-D viewer on 8080.
+# The flycore server: REST API, front page and the 3-D viewer (relayed at /viewer/) on 8000.
 #   docker build -t flycore .
-#   docker run --rm -p 8000:8000 -p 8080:8080 -v flycore-data:/data flycore
+#   docker run --rm -p 8000:8000 -v flycore-data:/data flycore
+# (viser itself listens on the container's loopback only: the image always has a token.)
 # Listening on 0.0.0.0 inside the container exposes the API to whoever can reach the
 # published ports: use it on a trusted network only (see docs/api.md).
 FROM python:3.11-slim
@@ -19,6 +20,6 @@ RUN pip install . && rm -rf /src
 RUN useradd --create-home --uid 1000 flycore && mkdir /data && chown flycore /data
 USER flycore
 WORKDIR /home/flycore
-EXPOSE 8000 8080
+EXPOSE 8000
 VOLUME /data
 CMD ["flycore", "serve", "hover", "--host", "0.0.0.0", "--data-dir", "/data"]

@@ -91,10 +91,10 @@ def _is_ip(name: str) -> bool:
 @dataclass(frozen=True)
 class HostPolicy:
     """The Host names a server answers to (F4): loopback names on its bound `port`; any
-    IP address when it listens off loopback (`any_ip`: a page's URL that is an address
-    cannot be rebound to another machine, and such a server needs the token); and the
-    `names` given for a reverse proxy (``flycore.example.org`` any port, or
-    ``name:port``)."""
+    IP address, on any port, when it listens off loopback (`any_ip`: a page whose URL is
+    an address cannot be rebound to another machine, and such a server needs the token);
+    and the `names` given for a reverse proxy (``flycore.example.org`` any port, or
+    ``name:port``). A name is what DNS rebinding needs, so no other name is answered."""
 
     port: int
     names: tuple[str, ...] = ()
@@ -109,7 +109,8 @@ class HostPolicy:
             if name == g_name and (g_port is None or g_port == (port or 80)):
                 return True
         if name in LOOPBACK_NAMES or (name.startswith("127.") and _is_ip(name)):
-            return (port or 80) == self.port
+            # Off loopback (a container whose port is published as another) any port.
+            return self.any_ip or (port or 80) == self.port
         return self.any_ip and _is_ip(name) and port != -1
 
 
