@@ -202,3 +202,39 @@ def test_a_sweep_may_not_make_the_server_read_a_table_of_its_choosing(parts, tmp
         assert r.json()["field"] == "kinematics.table", r.json()
         assert "root:" not in r.json()["detail"]
     sweeps.close()
+
+
+def test_heavy_downloads_take_one_of_two_slots_and_a_third_is_429(parts, monkeypatch):
+    """CSV conversions, exports and videos are made MAX_HEAVY at a time (F12): with both
+    slots held by conversions that wait, a third download is refused at once."""
+    import threading
+
+    from flycore_server import api as api_module
+    from flycore_server.schemas import MAX_HEAVY
+
+    session, runs, data = parts
+    client = TestClient(create_app(session, runs, data))
+    entered, release = threading.Semaphore(0), threading.Event()
+    real = api_module.parquet_to_csv
+
+    def waiting(parquet, csv):
+        entered.release()
+        assert release.wait(60)
+        real(parquet, csv)
+    monkeypatch.setattr(api_module, "parquet_to_csv", waiting)
+    results = []
+    threads = [threading.Thread(target=lambda: results.append(
+        client.get("/recording", params={"format": "csv"}).status_code))
+        for _ in range(MAX_HEAVY)]
+    for t in threads:
+        t.start()
+    for _ in range(MAX_HEAVY):
+        assert entered.acquire(timeout=60)
+    r = client.get("/recording", params={"format": "csv"})
+    assert r.status_code == 429 and "retry" in r.json()["detail"]
+    release.set()
+    for t in threads:
+        t.join(60)
+    assert results == [200] * MAX_HEAVY
+    assert client.get("/recording", params={"format": "csv"}).status_code == 200
+    assert list((data / "tmp").iterdir()) == []

@@ -71,9 +71,10 @@ def gust_results(client, tmp_path_factory):
 
 def test_local_cluster_has_two_worker_processes_on_loopback(client):
     info = client.scheduler_info()
-    assert client.scheduler.address.startswith("tcp://127.0.0.1:")
+    # TLS with the cluster's own certificate: no other account may submit code (F17).
+    assert client.scheduler.address.startswith("tls://127.0.0.1:")
     assert len(info["workers"]) == 2
-    assert all(a.startswith("tcp://127.0.0.1:") for a in info["workers"])
+    assert all(a.startswith("tls://127.0.0.1:") for a in info["workers"])
     pids = client.run(os.getpid)
     assert len(set(pids.values())) == 2 and os.getpid() not in pids.values()
 
@@ -329,3 +330,44 @@ def test_gust_robustness_map_is_mirror_symmetric_and_a_side_gust_costs_most():
     strong = {d: loss[(0.5, d)] for d in (0, 45, 90, 135, 180)}
     assert max(strong, key=strong.get) == 90 and min(strong, key=strong.get) == 0
     assert loss[(0.5, 180)] > loss[(0.1, 180)]
+
+
+# --- bounds a server relies on (SECURITY.md, F2, F7, F24) ---------------------------
+
+def test_the_point_count_is_known_before_planning():
+    for doc in ({"axes": [{"name": "a", "values": [1, 2, 3]}, {"name": "b", "values": [1, 2]}]},
+                {"axes": [{"name": "a", "values": [1, 2]}, {"name": "r", "uniform": [0, 1]}],
+                 "samples": 4, "points": [{"a": 5}]},
+                {"points": [{"duration": 0.1}, {"duration": 0.2}]}):
+        sweep = sw.load_sweep({"base": "hover", **doc})
+        assert sw.count_points(sweep) == len(sw.parameter_sets(sweep))
+    sweep = sw.load_sweep({"base": "hover", "axes": [
+        {"name": n, "values": list(range(1000))} for n in "abc"]})
+    assert sw.count_points(sweep) == 10**9  # without making a billion points
+
+
+@pytest.mark.parametrize("expression", ["7**10**8", "9**9**9", "'x'*10**10", "[0]*10**9",
+                                        "10**300*10**300", "1/0", "sqrt(-1)", "exp(1000)",
+                                        "a+'x'", "x" * 1001])
+def test_expressions_that_would_take_the_server_are_sweep_errors(expression):
+    with pytest.raises(sw.SweepError, match="derived"):
+        sw.evaluate(expression, {"a": 1})
+
+
+def test_bounded_expressions_keep_their_arithmetic():
+    assert sw.evaluate("2**10 * a - 1/4", {"a": 3}) == 3071.75
+    assert sw.evaluate("[a * cos(0), -a]", {"a": 0.5}) == [0.5, -0.5]
+    assert sw.evaluate("10**300", {}) == 10**300
+
+
+def test_library_only_refuses_a_module_before_importing_it():
+    doc = {"base": "hover", "points": [{"duration": 0.1}],
+           "metrics": {"m": {"kind": "flycore_never_imported_module:f"}}}
+    with pytest.raises(sw.SweepError, match="metric library"):
+        sw.load_sweep(doc, library_only=True)
+    assert "flycore_never_imported_module" not in sys.modules
+
+
+def test_an_axis_may_not_take_a_results_column_name():
+    with pytest.raises(sw.SweepError, match="results table"):
+        sw.load_sweep({"base": "hover", "axes": [{"name": "status", "values": [1]}]})
