@@ -39,7 +39,7 @@ from . import board as bd
 from . import intake
 from . import schemas as sc
 from .access import Access, HostPolicy
-from .runs import FINISHED, RunManager
+from .runs import FINISHED, CorruptRun, RunManager
 from .session import CommandError, Session
 from .sweeps import SweepManager
 from .viewer_proxy import mount_viewer_proxy
@@ -100,6 +100,8 @@ def folder_bytes(folder: Path) -> int:
 
 def state_document(session: Session) -> dict:
     values, meta = session.read()
+    if not session.alive:  # the last snapshot of a session that died: say so
+        meta = {**meta, "status": "stopped", "reason": session.health()["detail"]}
     s = bd.signals(values)
     speed = float(bd.field(values, "speed")[0])
     c = {k: _clean(v) for k, v in s.items()}
@@ -188,6 +190,10 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
                 "field": None})
         raise err
 
+    @app.exception_handler(CorruptRun)
+    async def _corrupt_run(request: Request, err: CorruptRun):
+        return JSONResponse(status_code=409, content={"detail": str(err), "field": None})
+
     @app.exception_handler(RequestValidationError)
     async def _validation_error(request: Request, err: RequestValidationError):
         errors = err.errors()
@@ -203,12 +209,16 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     headless = APIRouter(tags=["runs"], responses=ERRORS)
     files = APIRouter(tags=["files"], responses=ERRORS)
 
-    @meta.get("/health", response_model=sc.Health)
+    @meta.get("/health", response_model=sc.Health, responses={503: {"model": sc.Health}})
     def health():
-        """Liveness and version (answers while the session runs, pauses or has diverged)."""
-        alive = session.process.is_alive()
-        return {"status": "ok", "version": flycore.__version__,
-                "session": "alive" if alive else "stopped"}
+        """Liveness and version: 200 ``ok`` while the session process is alive (running,
+        paused or diverged), 503 ``degraded`` while it is down (``restarting``, or
+        ``stopped`` when it cannot be restarted), with why."""
+        report = session.health()
+        ok = report["session"] == "alive"
+        body = {"status": "ok" if ok else "degraded", "version": flycore.__version__,
+                **report}
+        return body if ok else JSONResponse(body, status_code=503)
 
     @meta.get("/presets", response_model=list[sc.Preset])
     def presets():
@@ -425,7 +435,7 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
     @headless.get("/runs/{run_id}/scenario")
     def run_scenario(run_id: str) -> dict[str, Any]:
         _run(run_id)
-        return json.loads((runs.root / run_id / "scenario.json").read_text())
+        return runs.scenario(run_id)
 
     @headless.get("/runs/{run_id}/recording",
                   responses={200: {"content": {"text/csv": {}, "application/octet-stream": {}}}})
@@ -464,7 +474,7 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
             path = runs.recording(run_id)
         except FileNotFoundError:
             raise CommandError(409, f"run {run_id} has no recording yet") from None
-        document = json.loads((runs.root / run_id / "scenario.json").read_text())
+        document = runs.scenario(run_id)
         free_space(data_dir, min_free)
         with heavy_work("export"):
             return _viser_file(document, path, run_id, speed, fps)
@@ -516,10 +526,12 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
 
     def vet(document: dict) -> float:
         """A sweep point as a run the server would accept; its cost in physics steps."""
+        from .cost import work
+
         scenario = intake.validate(document)
         policy.guard(document)
         check_cost(scenario)
-        return scenario.duration / scenario.dt
+        return work(scenario, scenario.duration)[0]
 
     @headless.post("/sweeps", status_code=202)
     def submit_sweep(document: dict[str, Any]) -> dict[str, Any]:
@@ -626,10 +638,9 @@ def create_app(session: Session, runs: RunManager, data_dir: Path,
 
     @meta.get("/viewer")
     def viewer() -> dict[str, Any]:
-        """Where the 3-D viewer is: `path` on this server (relayed, behind the token), and
-        `port`, viser's own port on this host when it is open to the clients (loopback
-        only: with an access token viser listens on loopback and only `path` reaches it);
-        both null without a viewer."""
+        """Where the 3-D viewer is: `path` on this server (relayed, behind the API's
+        checks), null without a viewer; `port` (viser's own) is null: viser listens on
+        loopback and admits only the relay (SECURITY.md, F3)."""
         port = getattr(app.state, "viewer_port", None)
         direct = port is not None and getattr(app.state, "viewer_direct", True)
         return {"port": port if direct else None, "path": "/viewer/" if port else None}

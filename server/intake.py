@@ -107,29 +107,20 @@ def check_depth(value: Any, field: str | None = None) -> None:
                            "deep", field)
 
 
-def check_cost(scenario: scn.Scenario, duration: float | None = None) -> None:
+def check_cost(scenario: scn.Scenario) -> None:
     """A headless run from a client may not ask for more work or memory than a server
-    can give: its simulated time, physics steps and recorded rows are bounded, and the
-    eye's frames count as physics steps by their rendering cost (F8, F22)."""
-    duration = scenario.duration if duration is None else duration
-    if duration > sc.MAX_RUN_DURATION:
-        raise CommandError(422, f"duration: {duration} s; a run may simulate at most "
-                           f"{sc.MAX_RUN_DURATION:g} s", "duration")
-    steps = duration / scenario.dt
-    if scenario.sensors.vision:
-        # One 6 × 64² cubemap frame costs ≈ 0.5 ms, ≈ 20 physics steps (ARCHITECTURE.md,
-        # vision and performance facts); it scales with the face's pixels.
-        per_frame = 20.0 * (scenario.vision.face_size / 64) ** 2
-        steps += duration * scenario.vision.rate * per_frame
-    rows = duration / scenario.record.interval
-    if steps > sc.MAX_STEPS:
-        raise CommandError(422, f"duration: {duration} s at dt = {scenario.dt} s is "
-                           f"{steps:.3g} physics steps (vision frames counted); a run may "
-                           f"take at most {sc.MAX_STEPS:.3g}", "duration")
-    if rows > sc.MAX_ROWS:
-        raise CommandError(422, f"record.interval: {duration} s every "
-                           f"{scenario.record.interval} s is {rows:.3g} rows; a run may "
-                           f"record at most {sc.MAX_ROWS:.3g}", "record.interval")
+    can give: at most MAX_RUN_DURATION s simulated however the duration was given (F22),
+    and its work (physics steps, vision frames counted) and rows bounded by
+    server/cost.py, the same estimate as for live loads."""
+    from .cost import CostError, check_run
+
+    if scenario.duration > sc.MAX_RUN_DURATION:
+        raise CommandError(422, f"duration: {scenario.duration} s; a run may simulate at "
+                           f"most {sc.MAX_RUN_DURATION:g} s", "duration")
+    try:
+        check_run(scenario)
+    except CostError as err:
+        raise CommandError(422, str(err), err.field) from None
 
 
 def _raw_preset(name: str) -> dict:

@@ -1,9 +1,11 @@
 """`flycore serve`: the server process (uvicorn + FastAPI, and the viser viewer) beside
 the session process that owns the live simulation, and the run workers.
 
-Shutdown on Ctrl-C or SIGTERM: uvicorn stops serving, the viewer closes, the session
-saves its live recording under the data directory and exits, running headless runs are
-stopped and marked interrupted; the exit status is 0.
+Shutdown on Ctrl-C or SIGTERM (to the server alone or to its whole process group): uvicorn
+stops serving, the viewer closes, the session saves its live recording under the data
+directory (atomically) and exits, running headless runs are stopped and marked
+interrupted; the exit status is 0, or 1 when the recording could not be saved (the error
+says why, and which checkpoint is kept).
 """
 
 from __future__ import annotations
@@ -62,12 +64,15 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
                          token=token, sweeps=sweeps, hosts=hosts, min_free=min_free)
         if viewer:
             from .viewer import Viewer
+            from .viewer_proxy import relay_key
 
-            # viser has no token check: with a token it listens on loopback only and
-            # browsers reach it through the API's /viewer relay (server/viewer_proxy.py).
-            view = Viewer(session, host=host if token is None else "127.0.0.1",
-                          port=viewer_port, runs=runs)
-            app.state.viewer_port, app.state.viewer_direct = view.port, token is None
+            # viser checks no Origin, Host or token: it listens on loopback only and
+            # admits only the API's /viewer relay, which does (server/viewer_proxy.py).
+            key = relay_key()
+            view = Viewer(session, port=viewer_port, runs=runs, relay_key=key,
+                          files_dir=data_dir / "files")
+            app.state.viewer_port, app.state.viewer_key = view.port, key
+            app.state.viewer_direct = False
         config = uvicorn.Config(app, host=host, port=port, log_level="warning",
                                 timeout_graceful_shutdown=2, http=HeaderTimeoutH11,
                                 limit_concurrency=MAX_CONNECTIONS,
@@ -77,7 +82,7 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
         # our own make that a no-op, so the cleanup below always runs and exits 0.
         signal.signal(signal.SIGTERM, lambda *_: None)
         signal.signal(signal.SIGINT, lambda *_: None)
-        shown = (view.url if token is None else f"http://{host}:{port}/viewer/") if view else None
+        shown = f"http://{host}:{port}/viewer/" if view else None
         print(f"flycore {scenario.name}: API http://{host}:{port}/ (docs /docs)"
               + (f" · viewer {shown}" if view else " · no viewer"), flush=True)
         if token is not None:
@@ -89,17 +94,24 @@ def serve(preset: str = "hover", host: str = "127.0.0.1", port: int = 8000,
         server.run()
     except CommandError as err:
         print(f"error: {err.message}", file=sys.stderr)
-        return 2
+        status = 2
+    else:
+        status = 0
     finally:
         if view is not None:
             view.close()
         runs.close()
         sweeps.close()
-        saved = session.close()
-        if saved:
-            print(f"live recording ({saved['rows']} rows) saved to {saved['path']}",
-                  flush=True)
-    return 0
+        try:
+            saved = session.close()
+        except CommandError as err:
+            print(f"error: {err.message}", file=sys.stderr, flush=True)
+            status = 1
+        else:
+            if saved:
+                print(f"live recording ({saved['rows']} rows) saved to {saved['path']}",
+                      flush=True)
+    return status
 
 
 class HeaderTimeoutH11(H11Protocol):

@@ -18,9 +18,11 @@ MAX_STEPS = 5e7
 MAX_ROWS = 2e6
 MAX_FILE = 10 * 1024 * 1024  # bytes per uploaded file
 FILE_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,99}")
-# What an upload may be: tables (kinematics, trajectories, Braid archives) and meshes —
-# data, never a name Python could import (.py, .pyc, .so, .pth) (F2).
-UPLOAD_SUFFIXES = (".csv", ".txt", ".dat", ".tsv", ".gz", ".braidz", ".stl", ".obj", ".ply")
+# What an upload may be: tables (kinematics, trajectories, Braid archives), meshes and
+# scenario files (the viewer's picker offers them) — data, never a name Python could
+# import (.py, .pyc, .so, .pth) (F2).
+UPLOAD_SUFFIXES = (".csv", ".txt", ".dat", ".tsv", ".gz", ".braidz", ".stl", ".obj", ".ply",
+                   ".json", ".yaml", ".yml")
 # What the data directory may hold and do at once (SECURITY.md, F12, F13, F15): these
 # bound a server's disk by a few GB and its conversions to a couple of cores.
 MAX_UPLOADS = 200  # uploaded files
@@ -93,9 +95,13 @@ class Error(BaseModel):
 
 
 class Health(BaseModel):
-    status: Literal["ok"]
+    status: Literal["ok", "degraded"]
     version: str
-    session: str
+    session: Literal["alive", "restarting", "stopped"]
+    detail: str | None = Field(None, description="why the session is not alive")
+    restarts: int = Field(0, description="times the session process was restarted")
+    recovered: list[str] = Field(default_factory=list,
+                                 description="recordings kept from sessions that died")
 
 
 class Preset(BaseModel):
@@ -113,8 +119,8 @@ class State(BaseModel):
     state does not have (a sensor the scenario lacks, a diverged state) is null."""
 
     t: float = Field(description="s")
-    status: Literal["paused", "running", "diverged", "loading"]
-    reason: str | None = Field(None, description="why it diverged")
+    status: Literal["paused", "running", "diverged", "failed", "loading", "stopped"]
+    reason: str | None = Field(None, description="why it diverged, failed or stopped")
     diverged_at: float | None = None
     speed: float | Literal["max"]
     rtf: float = Field(description="achieved real-time factor over the last second")
