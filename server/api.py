@@ -85,17 +85,6 @@ def free_space(data_dir: Path, min_free: int, needed: int = 0) -> None:
                            "sweeps)")
 
 
-def folder_bytes(folder: Path) -> int:
-    total = 0
-    for root, _, names in os.walk(folder):
-        for n in names:
-            try:
-                total += os.lstat(os.path.join(root, n)).st_size
-            except OSError:
-                pass
-    return total
-
-
 # --- the state as JSON -----------------------------------------------------------------
 
 def state_document(session: Session) -> dict:
