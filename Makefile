@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: run test test-dispatch bench lint clean
+.PHONY: run test test-dispatch bench lint clean docker-check
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,9 @@ test-dispatch: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/flycore bench --convergence
+
+docker-check:  ## build the Dockerfile in a debootstrapped bookworm root and serve (root; minutes)
+	$(PYTHON) .ci/docker_check.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check flycore tests benchmarks server examples

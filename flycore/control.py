@@ -224,6 +224,10 @@ class Sensing(_Config):
     # velocity is the translation neuron's `forward_flow` over `forward_flow_gain`
     # (measured by flycore.calibration.forward_flow_gain in the scene); lateral stays ideal.
     velocity: Literal["ideal", "visual"] = "ideal"
+    # Beyond the paper (issue 25): `hs` steers the tunnel/optomotor law (Eqs. 37–38) on the
+    # HS cells of flycore.lptc (left minus right, flycore.lptc.hs_yaw_signal) instead of
+    # the single wide-field neuron; needs motion_vision.lptc.
+    wide_field: Literal["wfi", "hs"] = "wfi"
     forward_flow_gain: float = Field(1.0, gt=0, le=1e9, allow_inf_nan=False,
                                      description="forward_flow per m/s (velocity: visual)")
     altitude: Literal["ideal"] = "ideal"
@@ -487,6 +491,18 @@ class SetpointFilter:
         return y.tolist()
 
 
+def _column_means(rows: list[list[float]]) -> list[float]:
+    """Mean of each column, summed row after row: ``np.mean(rows, axis=0)``'s values
+    (numpy adds the rows in order, then divides) without building an array each
+    control sample."""
+    sums = list(rows[0])
+    for row in rows[1:]:
+        for i, v in enumerate(row):
+            sums[i] += v
+    n = len(rows)
+    return [v / n for v in sums]
+
+
 class _Overlay:
     """A config seen with some fields replaced (the scheduled gains of one step), without
     copying or validating it at the control rate; the config itself is left alone."""
@@ -685,7 +701,7 @@ class FlightController:
             if window > 0:
                 history.append([est[k] for k in keys])
                 del history[:-max(1, round(window / dt))]
-                out.update(zip(keys, np.mean(history, axis=0).tolist(), strict=True))
+                out.update(zip(keys, _column_means(history), strict=True))
         return out
 
     def state_dict(self) -> dict:

@@ -22,18 +22,16 @@ from pydantic import BaseModel, ValidationError
 from flycore.control import FlightController
 from flycore.halteres import Halteres, stroke_fundamental_phase
 from flycore.kinematics import MODE_NAMES, ModeCommands
+from flycore.lptc import COLUMNS as LPTC_COLUMNS
+from flycore.lptc import hs_yaw_signal
 from flycore.motion_vision import Vision
 from flycore.perturbations import compile_pulses
-from flycore.plant import OUT_OMEGA, Divergence, Plant
+from flycore.plant import OUT_OMEGA, OUT_SMOOTH, STATE_NAMES, Divergence, Plant
 from flycore.recorder import Recorder
-from flycore.rotations import exp_so3, log_so3, named_rates
+from flycore.rotations import euler_zyx, exp_so3, log_so3, named_rates
 from flycore.scenario import Scenario, ScenarioError
 
-STATE_COLUMNS = [
-    "t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw",
-    "roll_rate", "pitch_rate", "yaw_rate", "force_x", "force_y", "force_z",
-    "roll_torque", "pitch_torque", "yaw_torque", "wing_phase", "frequency",
-]
+STATE_COLUMNS = list(STATE_NAMES)
 HALTERE_COLUMNS = ["haltere_roll_rate", "haltere_pitch_rate", "haltere_yaw_rate"]
 VISION_COLUMNS = ["wfi", "stripe_angle", "forward_flow"]
 ESTIMATE_NAMES = ["roll_rate", "pitch_rate", "yaw_rate", "forward_velocity",
@@ -59,6 +57,8 @@ def check_commands(commands: Any, controller: Any, t: float) -> None:
                               "flycore.kinematics.ModeCommands")
     for field in MODE_NAMES:
         v = getattr(commands, field)
+        if type(v) is float and math.isfinite(v):  # the usual case, without the ABC check
+            continue
         if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
             shown = repr(float(v)) if isinstance(v, numbers.Real) else repr(v)
             raise ControllerError(f"controller {name}: step() returned {field} = {shown} at "
@@ -122,16 +122,22 @@ class Simulation:
         if scenario.sensors.halteres:
             stroke = self.plant.baseline(np.arange(256) / 256)[0]  # one wingbeat of φ
             self.halteres = Halteres(scenario.halteres, stroke_fundamental_phase(stroke))
-            self.tasks.append(Task("halteres", steps_for(1 / scenario.halteres.rate, dt,
-                                                         "halteres.rate"), self._halteres))
+            # The plant keeps the halteres' inputs at their rate (in its kernel); the block
+            # takes them in a batch before anything reads its estimate (`_halteres`).
+            self.plant.sample_body_rates(steps_for(1 / scenario.halteres.rate, dt,
+                                                   "halteres.rate"))
             self.columns += HALTERE_COLUMNS
         self.vision = None
         self.visual = {"wfi": math.nan, "stripe_angle": math.nan, "forward_flow": math.nan}
         if scenario.sensors.vision:
-            self.vision = Vision(scenario.build_scene(), scenario.vision)
+            self.vision = Vision(scenario.build_scene(), scenario.vision,
+                                 scenario.eye.map, scenario.motion_vision.lptc)
             self.tasks.append(Task("vision", steps_for(1 / scenario.vision.rate, dt,
                                                        "vision.rate"), self._vision))
             self.columns += VISION_COLUMNS
+            if scenario.motion_vision.lptc:  # the HS/VS bank (flycore.lptc)
+                self.visual.update(dict.fromkeys(LPTC_COLUMNS, math.nan))
+                self.columns += LPTC_COLUMNS
         self.controller = controller
         self.estimates: dict[str, float] = {}
         self.attitudes: list[np.ndarray] = []  # last wingbeat's (sensing.rates: wingbeat)
@@ -147,6 +153,11 @@ class Simulation:
                 raise ScenarioError("is true but sensors.vision is false (the tunnel "
                                     "controller steers on the eye's wfi)",
                                     "controller.tunnel.enabled")
+            if cfg is not None and cfg.sensing.wide_field == "hs" and (
+                    self.vision is None or self.vision.lptc is None):
+                raise ScenarioError("is 'hs' but the HS cells do not run (set sensors.vision "
+                                    "and motion_vision.lptc true)",
+                                    "controller.sensing.wide_field")
             if self.controller is None:
                 self.controller = FlightController(cfg, self.plant.limits,
                                                    scenario.halteres.response_tf())
@@ -159,6 +170,9 @@ class Simulation:
                                                    "record.interval"), self._record))
         self.recorder = Recorder(self.columns, window=window)
         try:
+            if self.halteres is not None:  # the first sample, at t = 0
+                p = self.plant
+                self.halteres.step(p.t, self._noisy(p.out[OUT_OMEGA]), p.phase, p.frequency)
             for task in self.tasks:
                 task.run()
         except ControllerError as err:  # raised by the first `advance`, record kept
@@ -168,6 +182,15 @@ class Simulation:
     @property
     def t(self) -> float:
         return self.plant.t
+
+    def periods(self) -> dict[str, int]:
+        """Physics steps between samples of each block: the tasks, and the halteres
+        (whose inputs the plant keeps at their rate)."""
+        out = {}
+        if self.halteres is not None:
+            out["halteres"] = self.plant.sample_period
+        out.update((task.name, task.period) for task in self.tasks)
+        return out
 
     def advance(self, duration: float, progress: Callable[[float], None] | None = None) -> None:
         """Run `duration` seconds (rounded to whole steps), blocks at their rates.
@@ -187,6 +210,8 @@ class Simulation:
             nxt = min(now + t.period - now % t.period for t in self.tasks)
             try:
                 self.plant.step(min(nxt, target) - now)
+                if self.halteres is not None:
+                    self._halteres()
                 for task in self.tasks:
                     if self.plant.steps % task.period == 0:
                         task.run()
@@ -218,13 +243,21 @@ class Simulation:
 
     # --- blocks ----------------------------------------------------------------
     def _halteres(self) -> None:
-        # The body-frame angular velocity the plant kernel used in its last step (one
-        # physics step, 25 µs, behind t — against a 4 ms estimator window).
-        omega = self.plant.out[OUT_OMEGA]
+        """The haltere samples the plant took since the last call, in one batch. Each
+        carries the body-frame angular velocity the plant kernel used in the step before
+        its time (one physics step, 25 µs, behind t — against a 4 ms estimator window)."""
+        samples = self.plant.body_rate_samples()
+        if len(samples):
+            if self.scenario.sensors.haltere_noise:
+                samples[:, 1:4] = self._noisy(samples[:, 1:4])
+            self.halteres.run(samples)
+
+    def _noisy(self, omega: np.ndarray) -> np.ndarray:
+        """Body rates (rad/s; (3,) or one row per sample) with the sensor noise added."""
         noise = self.scenario.sensors.haltere_noise
-        if noise:
-            omega = omega + self.rngs["halteres"].normal(0.0, noise, 3)
-        self.halteres.step(self.plant.t, omega, self.plant.phase, self.plant.frequency)
+        if not noise:
+            return omega
+        return omega + self.rngs["halteres"].normal(0.0, noise, omega.shape)
 
     def _vision(self) -> None:
         q = self.plant.skel.getPositions()
@@ -243,36 +276,41 @@ class Simulation:
     def perceived(self) -> dict[str, float]:
         """The 'ideal' estimates: the true state low-passed at every physics step
         (`Plant.smoothed`), so the wingbeat ripple neither reaches the derivative terms
-        nor aliases into the control rate. With ``controller.sensing.velocity: visual``
+        nor aliases into the control rate. With ``controller.sensing.wide_field: hs`` the
+        ``wfi`` the controllers steer on is the HS cells' yaw signal
+        (flycore.lptc.hs_yaw_signal). With ``controller.sensing.velocity: visual``
         the forward velocity is the translation neuron's output over its calibrated gain
         (``forward_flow / forward_flow_gain``, m/s) instead."""
-        smooth = self.plant.smoothed()
-        rates = named_rates(smooth[0:3])
+        smooth = self.plant.out[OUT_SMOOTH].tolist()
         vx, vy, vz = smooth[3:6]
-        state = self.plant.state()
-        yaw = state["yaw"]
+        rotation = self.plant.body_rotation()
+        _, pitch, yaw = euler_zyx(rotation)
         c, s = math.cos(yaw), math.sin(yaw)
         est = {
-            "roll_rate": rates[0], "pitch_rate": rates[1], "yaw_rate": rates[2],
+            "roll_rate": smooth[0], "pitch_rate": -smooth[1], "yaw_rate": smooth[2],
             "forward_velocity": c * vx + s * vy, "lateral_velocity": -s * vx + c * vy,
             "vertical_velocity": vz, "altitude": smooth[8],
-            "pitch_attitude": state["pitch"],  # the visual horizon's, ideal (pitch_integral)
+            "pitch_attitude": pitch,  # the visual horizon's, ideal (pitch_integral)
             **self.visual,
         }
         sensing = self.scenario.controller.sensing if self.scenario.controller else None
+        if sensing is not None and sensing.wide_field == "hs":
+            est["wfi"] = hs_yaw_signal(self.visual)  # the HS cells instead of the neuron
         if sensing is not None and sensing.velocity == "visual":
             est["forward_velocity"] = self.visual["forward_flow"] / sensing.forward_flow_gain
         if sensing is not None and sensing.rates == "wingbeat":
-            est["roll_rate"], est["pitch_rate"], est["yaw_rate"] = self._wingbeat_rates()
+            est["roll_rate"], est["pitch_rate"], est["yaw_rate"] = self._wingbeat_rates(
+                rotation)
         return est
 
-    def _wingbeat_rates(self) -> np.ndarray:
+    def _wingbeat_rates(self, rotation: np.ndarray) -> np.ndarray:
         """Named body rates of the net rotation over the last wingbeat (1/f₀, in control
         samples): log(R(t − T)ᵀ R(t)) / T, in the body frame. Zero until a whole wingbeat
-        of attitudes is held: part of a wingbeat carries its ripple (≈ 16 rad/s rms)."""
+        of attitudes is held: part of a wingbeat carries its ripple (≈ 16 rad/s rms).
+        `rotation`: the body's now (body → world)."""
         period = self.control_period * self.plant.dt
         n = max(1, round(1.0 / (self.plant.f0 * period)))
-        self.attitudes.append(exp_so3(self.plant.skel.getPositions()[0:3]))
+        self.attitudes.append(rotation)
         del self.attitudes[:-(n + 1)]
         if len(self.attitudes) <= n:
             return np.zeros(3)
@@ -335,22 +373,30 @@ class Simulation:
         """Every recorded signal now, by column name."""
         s = self.plant.state()
         if self.halteres is not None:
-            for name, v in zip(HALTERE_COLUMNS, self.halteres.estimate, strict=True):
-                s[name] = v
+            s.update(zip(HALTERE_COLUMNS, self.halteres.estimate.tolist(), strict=True))
         s.update(self.visual)
         if self.controller is not None:
-            for name in ESTIMATE_NAMES:
-                s[f"estimate_{name}"] = self.estimates.get(name, math.nan)
+            est = self.estimates
+            s.update((f"estimate_{name}", est.get(name, math.nan)) for name in ESTIMATE_NAMES)
             sig = getattr(self.controller, "signals", {})
-            for name in SETPOINT_COLUMNS:
-                s[name] = sig.get(name, math.nan)
-            for name, v in zip(MODE_NAMES, self.plant.modes, strict=True):
-                s[name] = v
+            s.update((name, sig.get(name, math.nan)) for name in SETPOINT_COLUMNS)
+            s.update(zip(MODE_NAMES, self.plant.modes.tolist(), strict=True))
         return s
 
     def _record(self) -> None:
-        s = self.signals()
-        self.recorder.append(np.array([s[c] for c in self.columns]))
+        # signals()' values in column order, built as a list (no dict per row)
+        row = self.plant.state_values()
+        if self.halteres is not None:
+            row += self.halteres.estimate.tolist()
+        if self.vision is not None:
+            row += [self.visual[name] for name in VISION_COLUMNS]
+        if self.controller is not None:
+            est = self.estimates
+            row += [est.get(name, math.nan) for name in ESTIMATE_NAMES]
+            sig = getattr(self.controller, "signals", {})
+            row += [sig.get(name, math.nan) for name in SETPOINT_COLUMNS]
+            row += self.plant.modes.tolist()
+        self.recorder.append(np.array(row))
 
     # --- snapshots ---------------------------------------------------------------
     def snapshot(self) -> dict:
@@ -379,6 +425,7 @@ class Simulation:
         p.modes[:] = snap["modes"]
         p.prev_speed[:] = snap["prev_speed"]
         p.out[:] = snap["out"]
+        p.body_rate_samples()  # none are pending at a snapshot
         self.recorder.truncate(snap["recorded"])
         self._restore_blocks(copy.deepcopy(snap["blocks"]))
 

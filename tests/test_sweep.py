@@ -110,13 +110,49 @@ def test_two_by_two_gust_sweep_orders_the_losses_and_marks_the_tumble(gust_resul
     assert seen[0] == (0, 5, 0) and seen[-1] == (5, 5, 0)
 
 
-def test_plot_sweep_draws_a_heat_map_and_a_line(gust_results, capsys):
-    out = gust_results[0]
+def test_plot_sweep_draws_a_heat_map_and_a_line(gust_results, capsys, monkeypatch):
+    """What is drawn, captured at matplotlib's calls: the heat map's cells are the mean
+    metric of the points that ran ok at each (amplitude, elevation) — the tumbling extra
+    point left out of its cell — and the line is the mean over elevations per amplitude,
+    both computed here from the results table."""
+    import matplotlib.axes
+
+    drawn = {}
+    real_mesh, real_plot = matplotlib.axes.Axes.pcolormesh, matplotlib.axes.Axes.plot
+
+    def mesh(self, *args, **kw):  # the first call; the colour bar draws with it too
+        drawn.setdefault("grid", np.ma.filled(args[2], np.nan))
+        return real_mesh(self, *args, **kw)
+
+    def plot(self, *args, **kw):
+        drawn.setdefault("lines", {})[kw.get("label")] = (np.asarray(args[0]),
+                                                          np.asarray(args[1]))
+        return real_plot(self, *args, **kw)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "pcolormesh", mesh)
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot", plot)
+    out, _, table, _ = gust_results
+    ok = np.array(table["status"]) == "ok"
+    amp, elev = np.array(table["amplitude"], float), np.array(table["elevation"], float)
+
+    def mean(metric, **where):
+        sel = ok.copy()
+        for col, v in where.items():
+            sel &= {"amplitude": amp, "elevation": elev}[col] == v
+        return float(np.mean(np.array(table[metric], float)[sel]))
+
     assert cli.main(["plot-sweep", str(out), "--metric", "altitude_loss"]) == 0
     heat = Path(capsys.readouterr().out.strip())
+    by_hand = [[mean("altitude_loss", amplitude=a, elevation=e) for a in (0.1, 0.4)]
+               for e in (-90, 0)]  # rows: elevation ascending; columns: amplitude
+    np.testing.assert_allclose(drawn["grid"], by_hand, rtol=1e-12)
     line = out / "line.png"
     assert cli.main(["plot-sweep", str(out), "--metric", "drift", "--axes", "amplitude",
                      "--png", str(line)]) == 0
+    keys, means = drawn["lines"]["mean"]
+    assert list(keys) == [0.1, 0.4]
+    np.testing.assert_allclose(means, [mean("drift", amplitude=a) for a in (0.1, 0.4)],
+                               rtol=1e-12)
     for png in (heat, line):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert cli.main(["plot-sweep", str(out), "--metric", "lift"]) == 2
@@ -330,6 +366,88 @@ def test_gust_robustness_map_is_mirror_symmetric_and_a_side_gust_costs_most():
     strong = {d: loss[(0.5, d)] for d in (0, 45, 90, 135, 180)}
     assert max(strong, key=strong.get) == 90 and min(strong, key=strong.get) == 0
     assert loss[(0.5, 180)] > loss[(0.1, 180)]
+
+
+# --- every axis kind against hand-computed points and sample statistics -------------------
+
+def test_a_grid_is_the_product_of_its_axes_first_axis_slowest_then_the_points():
+    doc = {"base": "hover",
+           "axes": [{"field": "controller.forward_velocity.setpoint", "values": [0.1, 0.2]},
+                    {"field": "wind.steady", "values": [[0, 0, 0], [0, 0.1, 0], [0.2, 0, 0]]}],
+           "points": [{"controller.forward_velocity.setpoint": 0.5, "wind.steady": [0, 0, 1]}]}
+    points = sw.plan(sw.load_sweep(doc))
+    by_hand = [(s, w) for s in (0.1, 0.2) for w in ([0, 0, 0], [0, 0.1, 0], [0.2, 0, 0])]
+    by_hand.append((0.5, [0, 0, 1]))
+    assert [(p.document["controller"]["forward_velocity"]["setpoint"],
+             list(p.document["wind"]["steady"])) for p in points] == by_hand
+    assert [p.index for p in points] == list(range(7))
+
+
+N = 4000
+
+
+@pytest.mark.parametrize("axis, mean, sd", [
+    ({"uniform": [0.004, 0.012]}, 0.008, 0.008 / 12 ** 0.5),  # (a+b)/2, (b−a)/√12
+    ({"normal": [0.3, 0.05]}, 0.3, 0.05),
+    # log-uniform: ln x uniform on [ln a, ln b)
+    ({"log_uniform": [1e-3, 1e-1]}, math.log(1e-2), math.log(100) / 12 ** 0.5),
+])
+def test_random_draws_have_their_distributions_mean_and_spread(axis, mean, sd):
+    doc = {"base": "hover", "samples": N, "seed": 3, "axes": [{"name": "x", **axis}]}
+    x = np.array([p["x"] for p in sw.parameter_sets(sw.load_sweep(doc))])
+    if "log_uniform" in axis:
+        assert x.min() >= 1e-3 and x.max() < 1e-1
+        x = np.log(x)
+    if "uniform" in axis:
+        assert x.min() >= 0.004 and x.max() < 0.012
+    assert len(x) == N
+    # four standard errors of the mean and of the standard deviation (≈ sd/√(2N))
+    assert x.mean() == pytest.approx(mean, abs=4 * sd / N ** 0.5)
+    assert x.std(ddof=1) == pytest.approx(sd, abs=4 * sd / (2 * N) ** 0.5)
+
+
+def test_choice_draws_each_option_about_equally_often():
+    doc = {"base": "hover", "samples": N, "seed": 5,
+           "axes": [{"name": "c", "choice": ["a", "b", "c", "d"]}]}
+    picks = [p["c"] for p in sw.parameter_sets(sw.load_sweep(doc))]
+    for option in "abcd":  # binomial(N, 1/4): ± 4 standard deviations
+        assert picks.count(option) == pytest.approx(N / 4, abs=4 * (N * 3 / 16) ** 0.5)
+
+
+def test_derived_fields_are_the_expressions_of_the_axes_values():
+    doc = {"base": "hover",
+           "axes": [{"name": "speed", "values": [0.1, 0.4]},
+                    {"name": "angle", "values": [0.0, 90.0]}],
+           "derived": {"wind.gusts": "[{'kind': 'step', 'start': 0.05, 'velocity': "
+                                     "[speed * cos(radians(angle)), "
+                                     "speed * sin(radians(angle)), 0]}]",
+                       "controller.forward_velocity.setpoint": "2 * speed"}}
+    points = sw.plan(sw.load_sweep(doc))
+    for p, (speed, angle) in zip(points, [(0.1, 0), (0.1, 90), (0.4, 0), (0.4, 90)],
+                                 strict=True):
+        gust = p.document["wind"]["gusts"][0]
+        a = math.radians(angle)
+        assert gust["kind"] == "step" and gust["start"] == 0.05
+        np.testing.assert_allclose(gust["velocity"], [speed * math.cos(a),
+                                                      speed * math.sin(a), 0], atol=1e-15)
+        assert p.document["controller"]["forward_velocity"]["setpoint"] == \
+            pytest.approx(2 * speed)
+
+
+def test_editing_one_axis_value_changes_only_the_points_that_use_it():
+    """Resume reruns a point whose id changed: ids are of the point's scenario, so an
+    edit of one grid value renews that value's points and keeps the rest."""
+    doc = {"base": "hover", "set": {"duration": 0.1},
+           "axes": [{"field": "controller.forward_velocity.setpoint", "values": [0.1, 0.2]},
+                    {"field": "wind.steady", "values": [[0, 0, 0], [0, 0.1, 0]]}],
+           "metrics": {"z": {"kind": "rms", "signal": "z"}}}
+    before = {tuple(map(str, p.params.values())): p.id for p in sw.plan(sw.load_sweep(doc))}
+    doc["axes"][0]["values"] = [0.1, 0.3]
+    after = {tuple(map(str, p.params.values())): p.id for p in sw.plan(sw.load_sweep(doc))}
+    kept = set(before.values()) & set(after.values())
+    assert kept == {before[("0.1", "[0, 0, 0]")], before[("0.1", "[0, 0.1, 0]")]}
+    doc["metrics"]["z"]["signal"] = "x"  # another metric: every point is new
+    assert not set(after.values()) & {p.id for p in sw.plan(sw.load_sweep(doc))}
 
 
 # --- bounds a server relies on (SECURITY.md, F2, F7, F24) ---------------------------
