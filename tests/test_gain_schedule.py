@@ -3,16 +3,11 @@ envelope"): interpolation, validation, and that the controller and the linear an
 fly the gains the schedule gives at the speed."""
 
 import pytest
+from controller_inputs import LIMITS, ZERO
 
 from flycore.control import ControllerConfig, FlightController
 from flycore.scenario import ScenarioError, load
 
-LIMITS = {"stroke_mean": (-0.5, 0.5), "stroke_amplitude_difference": (-0.7, 0.7),
-          "stroke_plane_difference": (-0.5, 0.5), "frequency_change": (-40.0, 40.0),
-          "amplitude_change": (-0.7, 0.4)}
-ZERO = {"roll_rate": 0.0, "pitch_rate": 0.0, "yaw_rate": 0.0, "forward_velocity": 0.0,
-        "lateral_velocity": 0.0, "vertical_velocity": 0.0, "altitude": 0.0, "wfi": 0.0,
-        "stripe_angle": 0.0}
 SCHEDULE = {"speeds": [0.0, 0.4, 0.8],
             "gains": {"forward_velocity.gain_p": [-10.0, -10.0, -20.0],
                       "angular_rate.gain_pitch": [0.004, 0.006, 0.010]}}
